@@ -1,0 +1,9 @@
+# The paper's scale (Sec. III-A: 45 min of driving, 2.8 km, full-resolution sensors); meant for a
+# GPU machine. Only the keys that differ from params.yaml.
+sim:
+  scale: 1
+  world:
+    size_m: 110.0
+    resolution_m: 0.008         # with procedural detail below the raster scale
+  drive:
+    straight_s: 540.0           # 5 sites x 9 min = 45 min of driving

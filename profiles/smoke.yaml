@@ -1,0 +1,14 @@
+# Tests: seconds per stage. Only the keys that differ from params.yaml.
+sim:
+  scale: 16
+  sites: [trails, vegetation]
+  world:
+    size_m: 14.0
+    resolution_m: 0.03
+  drive:
+    straight_s: 12.0
+    idle_start_s: 2.0
+    idle_end_s: 1.0
+  campus:
+    size_m: [30.0, 20.0]
+    resolution_m: 0.06
