@@ -1,0 +1,71 @@
+"""Benchmark: world synthesis and the proprioceptive drive of the default profile, per site.
+
+Prints, for each forest site of params.yaml, the world-synthesis time, the drive (plan + 1 kHz
+dynamics + sensors) time per simulated minute, and the bag-writing time; then the total of the
+proprioception part of the `simulate` stage against its 60 s budget. Medians over --repeat runs.
+
+    .venv/bin/python benchmarks/bench_sim_proprioception.py [--repeat 3] [--profile default]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from uavterrain.geodesy import enu_offset_origin
+from uavterrain.profiles import profile_params
+from uavterrain.sim.campaign import site_streams
+from uavterrain.sim.config import SimConfig
+from uavterrain.sim.proprioception import simulate_proprioception
+from uavterrain.sim.recorder import write_session
+from uavterrain.sim.terrain import build_site_world
+
+BUDGET_S = 60.0
+
+
+def median_time(fn, repeat: int) -> tuple[float, object]:
+    times, result = [], None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--profile", default="default")
+    args = parser.parse_args()
+    config = SimConfig.from_params(profile_params(args.profile)["sim"])
+    print(f"profile {args.profile}: {len(config.sites)} sites, {config.world.size_m} m at "
+          f"{config.world.resolution_m} m, {config.drive.straight_s} s straight driving each")
+    print(f"{'site':<11}{'world s':>9}{'drive s':>9}{'sim min':>9}{'drive s/min':>12}{'bag s':>7}")
+    total = 0.0
+    with tempfile.TemporaryDirectory() as tmp:
+        for index, site in enumerate(config.sites):
+            world_t, world = median_time(
+                lambda: build_site_world(site, config.world, site_streams(config.seed, site)[0]),
+                args.repeat)
+            drive_t, proprio = median_time(
+                lambda: simulate_proprioception(world, config.drive,
+                                                site_streams(config.seed, site)[1], t0_s=0.0),
+                args.repeat)
+            minutes = (proprio.truth.t[-1] - proprio.truth.t[0]) / 60.0
+            origin = enu_offset_origin(config.site_origin, east_m=0.0, north_m=0.0)
+            meta = {"session": site, "terrain": site, "site": site, "robot": "bench"}
+            bag_t, _ = median_time(
+                lambda: write_session(Path(tmp) / f"{site}_{time.perf_counter_ns()}", meta,
+                                      proprio, origin), args.repeat)
+            total += world_t + drive_t + bag_t
+            print(f"{site:<11}{world_t:9.2f}{drive_t:9.2f}{minutes:9.2f}{drive_t / minutes:12.2f}"
+                  f"{bag_t:7.2f}")
+    print(f"proprioception part of simulate: {total:.1f} s (budget {BUDGET_S:.0f} s, "
+          f"ratio {total / BUDGET_S:.2f})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,127 @@
+"""Record the whole simulated field campaign: one session per forest site, plus the campus.
+
+This is what the ``simulate`` stage calls. Each site gets its own random streams, derived from the
+campaign seed and the site's name, so adding or removing a site leaves the others unchanged, and
+the world and the drive of a site draw from separate streams.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from uavterrain.geodesy import enu_offset_origin
+from uavterrain.sim.config import FOREST_SITES, TERRAIN_OF_SITE, SimConfig
+from uavterrain.sim.proprioception import simulate_proprioception
+from uavterrain.sim.records import Proprioception
+from uavterrain.sim.recorder import write_session
+from uavterrain.sim.terrain import build_campus_world, build_site_world, site_summary
+from uavterrain.sim.truth import write_site_truth, write_truth_readme
+from uavterrain.sim.world import World
+
+ROBOT = "Clearpath Warthog (simulated)"
+#: robot-clock time between the starts of consecutive sessions
+SESSION_SPACING_S = 3600.0
+_STREAM_WORLD, _STREAM_DRIVE = 0, 1
+
+
+@dataclass
+class SessionRecord:
+    """What one simulated session produced (kept in memory for the notebook's figures)."""
+
+    session: str
+    site: str
+    world: World
+    proprioception: Proprioception
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def site_streams(seed: int, site: str, count: int = 2) -> list[np.random.Generator]:
+    """Independent random generators for one site, derived from the campaign seed and the site."""
+    key = FOREST_SITES.index(site) if site in FOREST_SITES else len(FOREST_SITES)
+    children = np.random.SeedSequence([seed, key]).spawn(count)
+    return [np.random.default_rng(child) for child in children]
+
+
+def session_name(site: str) -> str:
+    return site
+
+
+def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
+                truth_dir: Path) -> SessionRecord:
+    """Synthesise one site's world, drive it, and write its session and its truth."""
+    world_rng, drive_rng = site_streams(config.seed, site)
+    timings: dict[str, float] = {}
+    start = time.perf_counter()
+    world = build_site_world(site, config.world, world_rng)
+    timings["world"] = time.perf_counter() - start
+    t0 = config.robot_start_unix_s + index * SESSION_SPACING_S
+    start = time.perf_counter()
+    proprio = simulate_proprioception(world, config.drive, drive_rng, t0_s=t0)
+    timings["drive"] = time.perf_counter() - start
+    origin = enu_offset_origin(config.site_origin, east_m=index * config.site_spacing_m, north_m=0.0)
+    session = session_name(site)
+    meta: dict[str, Any] = {
+        "session": session, "terrain": TERRAIN_OF_SITE[site], "site": f"montmorency_{site}",
+        "robot": ROBOT,
+        "notes": "simulated by uavterrain.sim; straight runs at "
+                 f"{config.drive.speed_mps} m/s with supervisor corrections",
+    }
+    start = time.perf_counter()
+    write_session(raw_dir / session, meta, proprio, origin)
+    write_site_truth(truth_dir, session, world, proprio.truth,
+                     extra={"site": site, "geodetic_origin": list(origin_tuple(origin)),
+                            "robot_clock_start_s": t0})
+    timings["write"] = time.perf_counter() - start
+    return SessionRecord(session, site, world, proprio, timings)
+
+
+def origin_tuple(origin: Any) -> tuple[float, float, float]:
+    if hasattr(origin, "latitude_deg"):
+        return (float(origin.latitude_deg), float(origin.longitude_deg), float(origin.altitude_m))
+    return tuple(float(v) for v in origin)  # type: ignore[return-value]
+
+
+def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
+                    progress: bool = True) -> tuple[list[SessionRecord], World]:
+    """Record every configured site and build the campus world; return them for the notebook.
+
+    Parameters are validated first (:class:`~uavterrain.sim.config.SimConfigError`), before any
+    file is written.
+    """
+    config = SimConfig.from_params(params)
+    raw_dir, truth_dir = Path(raw_dir), Path(truth_dir)
+    raw_dir.mkdir(parents=True, exist_ok=True)
+    truth_dir.mkdir(parents=True, exist_ok=True)
+    write_truth_readme(truth_dir)
+    records = []
+    for index, site in enumerate(tqdm(config.sites, desc="sites", disable=not progress)):
+        records.append(record_site(config, site, FOREST_SITES.index(site), raw_dir, truth_dir))
+    (campus_rng,) = site_streams(config.seed, "campus", count=1)
+    campus = build_campus_world(config.campus_size_m, config.campus_resolution_m, campus_rng)
+    campus.save(truth_dir / "campus" / "world")
+    return records, campus
+
+
+def summarise(records: list[SessionRecord]) -> pd.DataFrame:
+    """One row per session: world facts, drive facts and the time each step took."""
+    rows = []
+    for rec in records:
+        truth = rec.proprioception.truth
+        straight = truth.segment == "straight"
+        dt = np.diff(truth.t, prepend=truth.t[0])
+        rows.append({
+            "session": rec.session, **site_summary(rec.world),
+            "duration_s": float(truth.t[-1] - truth.t[0]),
+            "straight_s": float(dt[straight].sum()),
+            "distance_m": float(np.sum(truth.speed_mps * dt)),
+            "mean_power_w": float(truth.power_w[truth.speed_mps > 0.5].mean()),
+            **{f"time_{k}_s": round(v, 2) for k, v in rec.timings_s.items()},
+        })
+    return pd.DataFrame(rows).set_index("session")
