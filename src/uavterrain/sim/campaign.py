@@ -74,18 +74,11 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
                  f"{config.drive.speed_mps} m/s with supervisor corrections",
     }
     start = time.perf_counter()
-    write_session(raw_dir / session, meta, proprio, origin)
-    write_site_truth(truth_dir, session, world, proprio.truth,
-                     extra={"site": site, "geodetic_origin": list(origin_tuple(origin)),
-                            "robot_clock_start_s": t0})
+    write_session(raw_dir / session, meta, proprio, origin, overwrite=True)
+    write_site_truth(truth_dir, session, world, proprio.truth, overwrite=True, origin=origin,
+                     extra={"robot_clock_start_s": t0})
     timings["write"] = time.perf_counter() - start
     return SessionRecord(session, site, world, proprio, timings)
-
-
-def origin_tuple(origin: Any) -> tuple[float, float, float]:
-    if hasattr(origin, "latitude_deg"):
-        return (float(origin.latitude_deg), float(origin.longitude_deg), float(origin.altitude_m))
-    return tuple(float(v) for v in origin)  # type: ignore[return-value]
 
 
 def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
@@ -117,7 +110,8 @@ def summarise(records: list[SessionRecord]) -> pd.DataFrame:
         straight = truth.segment == "straight"
         dt = np.diff(truth.t, prepend=truth.t[0])
         rows.append({
-            "session": rec.session, **site_summary(rec.world),
+            "session": rec.session,
+            **{k: v for k, v in site_summary(rec.world).items() if np.isscalar(v)},
             "duration_s": float(truth.t[-1] - truth.t[0]),
             "straight_s": float(dt[straight].sum()),
             "distance_m": float(np.sum(truth.speed_mps * dt)),

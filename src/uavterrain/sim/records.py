@@ -58,7 +58,7 @@ class OdometrySeries(_Series):
     orientation_xyzw: np.ndarray  # (N, 4)
     linear_velocity: np.ndarray   # (N, 3) m/s in the child (body) frame
     angular_velocity: np.ndarray  # (N, 3) rad/s in the child (body) frame
-    position_sigma_m: np.ndarray  # (N,) 1-sigma of each position axis (covariance diagonal)
+    position_sigma_m: np.ndarray  # (N,) horizontal 1-sigma per axis (vertical is larger for RTK)
 
 
 @dataclass
@@ -84,5 +84,6 @@ class Proprioception:
     imu: ImuSeries                 # /mti30/data, 100 Hz
     battery: BatterySeries         # /battery_logs, 10 Hz
     wheel_odometry: OdometrySeries  # /warthog_velocity_controller/odom, 20 Hz (odom -> base_link)
-    rtk: OdometrySeries            # /reachrs/tessellate/odom, 5 Hz (local ENU -> antenna)
+    rtk: OdometrySeries            # /reachrs/tessellate/odom, 5 Hz (local ENU -> base_link xy;
+                                   # the antenna is mounted above base_link, no lever arm)
     truth: TrueMotion              # at the IMU rate or finer

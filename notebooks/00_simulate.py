@@ -1,0 +1,75 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python (uavterrain)
+#     language: python
+#     name: uavterrain
+# ---
+
+# %% [markdown]
+# # 00 · Simulate the field campaign
+#
+# The Montmorency recordings of Fortin et al. (2024, Sec. III-A) are not public, so this stage
+# records a virtual campaign instead: five forest sites (quarry, trails, mossy, gravel,
+# vegetation), each driven in straight runs at 1.5 m/s by a simulated Clearpath Warthog, with
+# turns and supervisor corrections between and during runs. It writes what the real robot would
+# have written — one ROS 2 bag per session with the Warthog's topics (IMU 100 Hz, battery 10 Hz,
+# wheel odometry 20 Hz, RTK odometry and NavSatFix 5 Hz) and a `session.yaml` — to `data/raw/`,
+# and the simulator's ground truth (world rasters, true motion) to `data/sim_truth/`, which only
+# tests and the `sim_check` stage read. Physics and sources: `SIM.md`.
+
+# %% tags=["parameters"]
+from uavterrain.params import load_section
+
+sim = load_section("sim")
+
+# %%
+import pandas as pd
+
+from uavterrain import paths
+from uavterrain.plotting import save_figure, use_style
+from uavterrain.sim.campaign import record_campaign, summarise
+from uavterrain.sim.plots import plot_signals, plot_sites
+from uavterrain.sim.terrain import site_summary
+
+use_style()
+records, campus = record_campaign(sim, paths.raw_dir(), paths.sim_truth_dir())
+
+# %% [markdown]
+# ## The sessions
+# One row per session: what the world holds, how long the robot drove, and how long each part of
+# the simulation took on this machine.
+
+# %%
+summary = summarise(records)
+summary.T
+
+# %%
+pd.DataFrame({r.site: site_summary(r.world)["material_fraction"] for r in records}).fillna(0).round(3)
+
+# %% [markdown]
+# ## The sites from above
+# Appearance (material albedo and canopy, lit by the surface normal) with the driven path
+# coloured by what the robot was doing; below, the relief and the outline of the canopy.
+
+# %%
+fig = plot_sites(records, campus)
+save_figure(fig, "sim_sites")
+
+# %% [markdown]
+# ## Raw signals
+# A few seconds of a straight run on each site, as the bag holds them: the z acceleration and
+# the roll/pitch rates the IMU measured, and the battery power. The paper's labels (Sec. III-C)
+# are made from exactly these streams; the rough sites shake more, vegetation and moss cost more
+# power than packed trail.
+
+# %%
+fig = plot_signals(records)
+save_figure(fig, "sim_signals")
+
+# %%
+print("sessions written:", sorted(p.name for p in paths.raw_dir().iterdir() if p.is_dir()))

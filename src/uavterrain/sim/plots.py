@@ -1,0 +1,113 @@
+"""Figures of the simulated campaign: the sites from above and a window of raw signals."""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+
+from uavterrain.plotting import TERRAIN_COLORS
+from uavterrain.sim.campaign import SessionRecord
+from uavterrain.sim.world import World
+
+#: sun direction used for the overview hillshade (ENU, from the south-west, 45° up)
+SUN_ENU = np.array([-0.5, -0.5, 0.7071])
+SEGMENT_COLORS = {"straight": "#1b6ca8", "correction": "#e7298a", "turn": "#d95f02",
+                  "accelerate": "#999999", "brake": "#999999", "idle": "#999999"}
+
+
+def overview_image(world: World, max_pixels: int = 700) -> np.ndarray:
+    """(h, w, 3) sRGB float image of the world from above: albedo (and canopy) × hillshade."""
+    step = max(1, int(np.ceil(max(world.shape) / max_pixels)))
+    normals = world.normals()[::step, ::step]
+    shade = np.clip(normals @ SUN_ENU, 0.0, 1.0) * 0.8 + 0.2
+    canopy = world.canopy_height_m[::step, ::step] > 0.0
+    colour = np.where(canopy[..., None], world.canopy_albedo[::step, ::step],
+                      world.albedo[::step, ::step])
+    linear = np.clip(colour * shade[..., None] * 2.2, 0.0, 1.0)
+    return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
+
+
+def _draw_path(ax, record: SessionRecord) -> None:
+    truth = record.proprioception.truth
+    points = np.column_stack([truth.x_m, truth.y_m])
+    segments = np.stack([points[:-1], points[1:]], axis=1)
+    colours = [SEGMENT_COLORS.get(s, "#999999") for s in truth.segment[:-1]]
+    ax.add_collection(LineCollection(segments, colors=colours, linewidths=1.0))
+
+
+def plot_sites(records: list[SessionRecord], campus: World | None = None) -> Figure:
+    """One panel per site: appearance with hillshade, canopy outline, and the driven path."""
+    worlds = [(r.site, r.world, r) for r in records]
+    if campus is not None:
+        worlds.append(("campus", campus, None))
+    fig, axes = plt.subplots(2, len(worlds), figsize=(2.0 * len(worlds), 4.6), squeeze=False,
+                             layout="constrained")
+    for col, (name, world, record) in enumerate(worlds):
+        x0, x1, y0, y1 = world.extent_m
+        top, bottom = axes[0, col], axes[1, col]
+        top.imshow(overview_image(world), origin="lower", extent=(x0, x1, y0, y1))
+        if record is not None:
+            _draw_path(top, record)
+        top.set_title(name, color=TERRAIN_COLORS.get(name, "black"))
+        step = max(1, int(np.ceil(max(world.shape) / 400)))
+        relief = world.height_m[::step, ::step]
+        im = bottom.imshow(relief - np.median(relief), origin="lower", extent=(x0, x1, y0, y1),
+                           cmap="terrain")
+        canopy = world.canopy_height_m[::step, ::step]
+        if canopy.max() > 0:
+            bottom.contour(canopy, levels=[0.3], colors="k", linewidths=0.4, origin="lower",
+                           extent=(x0, x1, y0, y1))
+        bar = fig.colorbar(im, ax=bottom, orientation="horizontal", shrink=0.8, pad=0.02)
+        bar.set_label("relief (m)", fontsize=6)
+        bar.ax.tick_params(labelsize=6)
+        for ax in (top, bottom):
+            ax.set_aspect("equal")
+            ax.grid(False)
+            ax.tick_params(labelsize=6)
+    axes[0, 0].set_ylabel("north (m)")
+    axes[1, 0].set_ylabel("north (m)")
+    handles = [plt.Line2D([], [], color=c, label=s) for s, c in SEGMENT_COLORS.items()
+               if s in ("straight", "correction", "turn")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3)
+    fig.suptitle("Simulated sites: appearance from above with the driven path (top), "
+                 "relief and canopy outline (bottom)", fontsize=8)
+    return fig
+
+
+def straight_window(record: SessionRecord, duration_s: float) -> tuple[float, float]:
+    """Start and end (robot clock) of the longest straight stretch, cut to ``duration_s``."""
+    truth = record.proprioception.truth
+    straight = truth.segment == "straight"
+    edges = np.flatnonzero(np.diff(np.r_[0, straight.astype(int), 0]))
+    if len(edges) == 0:
+        raise ValueError(f"{record.session}: the robot never drove straight")
+    starts, stops = edges[::2], edges[1::2] - 1
+    longest = int(np.argmax(truth.t[stops] - truth.t[starts]))
+    start = float(truth.t[starts[longest]])
+    return start, min(start + duration_s, float(truth.t[stops[longest]]))
+
+
+def plot_signals(records: list[SessionRecord], duration_s: float = 6.0) -> Figure:
+    """Raw a_z, roll/pitch-rate norm and battery power I·V over a straight stretch of each site."""
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 4.2), sharex=True)
+    for record in records:
+        start, stop = straight_window(record, duration_s)
+        p = record.proprioception
+        colour = TERRAIN_COLORS.get(record.site)
+        imu = (p.imu.t >= start) & (p.imu.t <= stop)
+        axes[0].plot(p.imu.t[imu] - start, p.imu.linear_acceleration[imu, 2], color=colour,
+                     label=record.site, lw=0.7)
+        axes[1].plot(p.imu.t[imu] - start, np.hypot(*p.imu.angular_velocity[imu, :2].T),
+                     color=colour, lw=0.7)
+        bat = (p.battery.t >= start) & (p.battery.t <= stop)
+        power = -p.battery.voltage_v[bat] * p.battery.current_a[bat] / 1000.0
+        axes[2].plot(p.battery.t[bat] - start, power, color=colour, marker=".", ms=3, lw=0.7)
+    axes[0].set_ylabel("$a_z$ (m/s²)")
+    axes[1].set_ylabel(r"$\|(\omega_x, \omega_y)\|$ (rad/s)")
+    axes[2].set_ylabel("$I_b V_b$ (kW)")
+    axes[2].set_xlabel("time into a straight run at 1.5 m/s (s)")
+    axes[0].legend(ncol=len(records), loc="upper right")
+    fig.suptitle("Raw proprioception as recorded (IMU 100 Hz, battery 10 Hz)", fontsize=8)
+    return fig

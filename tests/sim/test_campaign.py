@@ -1,0 +1,107 @@
+"""The recorded campaign, read back with rosbags as the pipeline would read a real one."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rosbags.highlevel import AnyReader
+
+from uavterrain.geodesy import geodetic_to_enu
+from uavterrain.notebooks import run_stage
+from uavterrain.profiles import apply_profile, profile_params
+from uavterrain.sim.campaign import record_campaign
+from uavterrain.sim.truth import read_world
+
+EXPECTED = {  # topic: (message type, nominal rate Hz) — SIM.md "Vehicle and proprioception"
+    "/mti30/data": ("sensor_msgs/msg/Imu", 100.0),
+    "/battery_logs": ("sensor_msgs/msg/BatteryState", 10.0),
+    "/warthog_velocity_controller/odom": ("nav_msgs/msg/Odometry", 20.0),
+    "/reachrs/tessellate/odom": ("nav_msgs/msg/Odometry", 5.0),
+    "/emlid/fix": ("sensor_msgs/msg/NavSatFix", 5.0),
+}
+
+
+def _smoke(sites: list[str], seed: int | None = None) -> dict:
+    params = copy.deepcopy(profile_params("smoke")["sim"])
+    params["sites"] = sites
+    if seed is not None:
+        params["seed"] = seed
+    return params
+
+
+def _read_bag(bag: Path) -> dict[str, list]:
+    messages: dict[str, list] = {}
+    with AnyReader([bag]) as reader:
+        for conn, _, raw in reader.messages():
+            messages.setdefault(conn.topic, []).append((conn.msgtype, reader.deserialize(raw, conn.msgtype), raw))
+    return messages
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("campaign")
+    record_campaign(_smoke(["trails"]), root / "raw", root / "truth", progress=False)
+    return root
+
+
+def test_every_topic_has_its_type_rate_and_monotonic_stamps(campaign: Path) -> None:
+    messages = _read_bag(campaign / "raw" / "trails" / "bag")
+    assert set(EXPECTED) <= set(messages)
+    for topic, (msgtype, rate) in EXPECTED.items():
+        types = {m[0] for m in messages[topic]}
+        assert types == {msgtype}, topic
+        stamps = np.array([m[1].header.stamp.sec + 1e-9 * m[1].header.stamp.nanosec
+                           for m in messages[topic]])
+        assert np.all(np.diff(stamps) > 0), f"{topic}: header stamps not increasing"
+        measured = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+        assert measured == pytest.approx(rate, rel=0.02), topic
+
+
+def test_rtk_odometry_and_navsatfix_agree(campaign: Path) -> None:
+    messages = _read_bag(campaign / "raw" / "trails" / "bag")
+    session = yaml.safe_load((campaign / "raw" / "trails" / "session.yaml").read_text())
+    origin = session["enu_origin"]
+    odom = np.array([[m[1].pose.pose.position.x, m[1].pose.pose.position.y, m[1].pose.pose.position.z]
+                     for m in messages["/reachrs/tessellate/odom"]])
+    fixes = np.array([[m[1].latitude, m[1].longitude, m[1].altitude] for m in messages["/emlid/fix"]])
+    enu = geodetic_to_enu(fixes[:, 0], fixes[:, 1], fixes[:, 2],
+                          (origin["latitude_deg"], origin["longitude_deg"], origin["altitude_m"]))
+    assert np.max(np.abs(enu - odom)) < 1e-3
+    # and the robot really drove: the RTK track spans several metres of the site
+    assert np.ptp(odom[:, 0]) + np.ptp(odom[:, 1]) > 5.0
+
+
+def test_session_yaml_holds_the_contract_keys(campaign: Path) -> None:
+    session = yaml.safe_load((campaign / "raw" / "trails" / "session.yaml").read_text())
+    assert {"session", "terrain", "site", "robot"} <= set(session)
+    assert session["session"] == "trails" and session["terrain"] == "trails"
+
+
+def test_same_seed_same_messages_other_seed_other_world(campaign: Path, tmp_path: Path) -> None:
+    record_campaign(_smoke(["trails"]), tmp_path / "a" / "raw", tmp_path / "a" / "truth", progress=False)
+    first = _read_bag(campaign / "raw" / "trails" / "bag")
+    again = _read_bag(tmp_path / "a" / "raw" / "trails" / "bag")
+    for topic in EXPECTED:
+        assert [m[2] for m in first[topic]] == [m[2] for m in again[topic]], topic
+    record_campaign(_smoke(["trails"], seed=7), tmp_path / "b" / "raw", tmp_path / "b" / "truth",
+                    progress=False)
+    world_a = read_world(campaign / "truth", "trails")
+    world_b = read_world(tmp_path / "b" / "truth", "trails")
+    assert not np.allclose(world_a.height_m, world_b.height_m)
+
+
+@pytest.mark.slow
+def test_simulate_stage_runs_under_the_smoke_profile(scratch_project: Path) -> None:
+    apply_profile("smoke", scratch_project)
+    report = run_stage("simulate", root=scratch_project)
+    assert report.is_file()
+    for name in ("sim_sites", "sim_signals"):
+        for suffix in (".png", ".pdf"):
+            assert (scratch_project / "figures" / f"{name}{suffix}").stat().st_size > 10_000
+    sessions = sorted(p.name for p in (scratch_project / "data" / "raw").iterdir())
+    assert sessions == sorted(profile_params("smoke")["sim"]["sites"])
+    assert (scratch_project / "data" / "sim_truth" / "README.md").is_file()
