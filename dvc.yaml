@@ -8,6 +8,10 @@ stages:
       - notebooks/00_simulate.py
       - src/uavterrain/sim
       - src/uavterrain/geodesy.py
+      - src/uavterrain/geometry.py
+      - src/uavterrain/params.py
+      - src/uavterrain/paths.py
+      - src/uavterrain/plotting.py
     params:
       - sim
     outs:
@@ -18,3 +22,29 @@ stages:
       - figures/sim_sites.pdf
       - figures/sim_signals.png
       - figures/sim_signals.pdf
+
+  ingest:
+    cmd: python -m uavterrain.notebooks ingest
+    deps:
+      - notebooks/01_ingest.py
+      - data/raw
+      - src/uavterrain/recordings.py
+      - src/uavterrain/sessions.py
+      - src/uavterrain/role_tables.py
+      - src/uavterrain/topicmap.py
+      - src/uavterrain/camera_frames.py
+      - src/uavterrain/ingest_report.py
+      - src/uavterrain/geodesy.py
+      - src/uavterrain/params.py
+      - src/uavterrain/paths.py
+      - src/uavterrain/plotting.py
+    params:
+      - ingest
+    outs:
+      - data/interim
+      - reports/01_ingest.ipynb
+      - figures/ingest_topics.png
+      - figures/ingest_topics.pdf
+    metrics:
+      - results/ingest_report.json:
+          cache: false

@@ -26,3 +26,48 @@ sim:
   campus:
     size_m: [90.0, 60.0]        # east x north
     resolution_m: 0.03
+
+ingest:
+  min_speed_mps: 0.2            # a session whose wheel speed never exceeds this has no motion: error
+  gap_factor: 3.0               # a gap is a stamp interval > gap_factor x the topic's median interval
+  backwards_tolerance_s: 0.05   # header stamps stepping back up to this are sorted and counted; more is an error
+  # role -> where the bag keeps it (the Warthog's topics, SIM.md "Vehicle" and "Cameras").
+  # Field values are dotted attribute paths into the message; a field left out takes the standard
+  # layout of its msgtype, so a custom message (e.g. a battery driver's own) only needs its fields
+  # named here. `stamp: receive` uses the bag's receive time for header-less messages.
+  topics:
+    imu:                        # 100 Hz; accel with gravity (+9.81 on z when level), rates, MTi attitude
+      topic: /mti30/data
+      msgtype: sensor_msgs/msg/Imu
+      accel: [linear_acceleration.x, linear_acceleration.y, linear_acceleration.z]
+      gyro: [angular_velocity.x, angular_velocity.y, angular_velocity.z]
+      orientation: [orientation.x, orientation.y, orientation.z, orientation.w]   # null: none
+    battery:                    # 10 Hz
+      topic: /battery_logs
+      msgtype: sensor_msgs/msg/BatteryState
+      voltage: voltage
+      current: current
+      current_sign: -1          # BatteryState reports discharge as negative; the table is discharge-positive
+    wheel_odom:                 # 20 Hz, odom -> base_link
+      topic: /warthog_velocity_controller/odom
+      msgtype: nav_msgs/msg/Odometry
+      v: twist.twist.linear.x
+      omega: twist.twist.angular.z
+      position: [pose.pose.position.x, pose.pose.position.y]
+      orientation: [pose.pose.orientation.x, pose.pose.orientation.y, pose.pose.orientation.z, pose.pose.orientation.w]
+    rtk:                        # 5 Hz; the bag also has the same fixes as /emlid/fix (NavSatFix)
+      topic: /reachrs/tessellate/odom
+      msgtype: nav_msgs/msg/Odometry
+      position: [pose.pose.position.x, pose.pose.position.y, pose.pose.position.z]   # local ENU, m
+      covariance: pose.covariance
+      # a bag with fixes only: topic: /emlid/fix, msgtype: sensor_msgs/msg/NavSatFix,
+      # geodetic: [latitude, longitude, altitude], covariance: position_covariance
+      # (converted to ENU about session.yaml's enu_origin, else about the first fix)
+    ground_camera:              # ZED X left, JPEG
+      topic: /zed_node/left_raw/image_raw_color/compressed
+      msgtype: sensor_msgs/msg/CompressedImage
+      required: true
+    camera_info:
+      topic: /zed_node/left_raw/camera_info
+      msgtype: sensor_msgs/msg/CameraInfo
+      required: true

@@ -25,7 +25,8 @@ DATA_LITERAL = re.compile(r"['\"]((?:data|results|models)/[\w./-]+)['\"]")
 
 
 def _outs(stage: dict) -> list[str]:
-    return [next(iter(o)) if isinstance(o, dict) else o for o in stage.get("outs", [])]
+    entries = stage.get("outs", []) + stage.get("metrics", []) + stage.get("plots", [])
+    return [next(iter(o)) if isinstance(o, dict) else o for o in entries]
 
 
 def _covered(path: str, entries: list[str]) -> bool:

@@ -87,8 +87,11 @@ def jpeg_size(data: bytes | memoryview | np.ndarray) -> tuple[int, int] | None:
 
 
 def _jpeg_ends(data: np.ndarray) -> bool:
+    if len(data) >= 2 and data[-2] == 0xFF and data[-1] == 0xD9:
+        return True
     # some encoders pad after EOI; trailing zero bytes are harmless
-    end = np.flatnonzero(data)[-1] + 1 if data.any() else 0
+    nonzero = np.flatnonzero(data)
+    end = int(nonzero[-1]) + 1 if len(nonzero) else 0
     return end >= 2 and data[end - 2] == 0xFF and data[end - 1] == 0xD9
 
 

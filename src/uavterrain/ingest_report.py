@@ -159,8 +159,8 @@ class SessionReport:
 
 
 #: the per-topic numbers the combined metric file keeps
-METRIC_KEYS = ("messages", "rate_hz", "max_dt_s", "gaps", "largest_gap_s", "out_of_order", "duplicates",
-               "nan_rows", "corrupt_frames", "latency_median_s", "duration_s")
+METRIC_KEYS = ("messages", "rate_hz", "max_dt_s", "gaps", "largest_gap_s", "out_of_order",
+               "duplicates", "nan_rows", "corrupt_frames", "latency_median_s", "duration_s")
 
 
 def combine_reports(reports: Sequence[SessionReport]) -> dict[str, Any]:

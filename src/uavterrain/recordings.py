@@ -1,23 +1,25 @@
 """Reading a campaign's raw robot recordings into tidy tables: the ``ingest`` stage.
 
 A session is a folder under ``data/raw/`` holding ``session.yaml`` and ``bag/`` (a ROS 2 bag
-folder, or ROS 1 ``.bag`` files). :func:`ingest_sessions` finds them, reads each bag once through
-rosbags' ``AnyReader`` (types from the bag's own definitions, else ROS 2 Humble / ROS 1 Noetic),
-pulls the quantities the topic map of ``params.yaml`` names out of the messages
-(:mod:`uavterrain.topicmap`, :mod:`uavterrain.role_tables`), and writes per session::
+folder, or ROS 1 ``.bag`` files; see :mod:`uavterrain.sessions`). :func:`ingest_sessions` finds
+them, reads each bag once through rosbags' ``AnyReader`` (types from the bag's own definitions,
+else ROS 2 Humble / ROS 1 Noetic), pulls the quantities that the topic map of ``params.yaml``
+names out of the messages (:mod:`uavterrain.topicmap`, :mod:`uavterrain.role_tables`), and writes
+to ``data/interim/<session>/`` (``t``: header stamp, float64 s; ``t_receive``: receive time, s)::
 
-    data/interim/<session>/imu.parquet            t, t_receive, ax..az (m/s^2), wx..wz (rad/s), qx..qw
-    data/interim/<session>/battery.parquet        t, t_receive, voltage_v, current_a (discharge > 0), power_w
-    data/interim/<session>/wheel_odom.parquet     t, t_receive, v (m/s), omega (rad/s), x, y (m), yaw (rad)
-    data/interim/<session>/rtk.parquet            t, t_receive, x, y, z (m, local ENU), sigma_x..sigma_z (m)
-    data/interim/<session>/camera_info.parquet    t, t_receive, width, height, distortion_model, fx..cy, k, d, p
-    data/interim/<session>/camera_frames.parquet  session, topic, stamp_ns, receive_ns, t, t_receive,
-                                                  width, height, format, ok
-    data/interim/<session>/ingest_report.json     per-topic counts, rates, gaps, disorder, NaNs, corrupt frames
+    imu.parquet            t, t_receive, ax..az (m/s^2, with gravity), wx..wz (rad/s), qx..qw
+    battery.parquet        t, t_receive, voltage_v, current_a (discharge positive), power_w
+    wheel_odom.parquet     t, t_receive, v (m/s), omega (rad/s), x, y (m, odom), yaw (rad)
+    rtk.parquet            t, t_receive, x, y, z (m, local ENU), sigma_x, sigma_y, sigma_z (m)
+    camera_info.parquet    t, t_receive, width, height, distortion_model, fx, fy, cx, cy, k, d, p
+    camera_frames.parquet  session, topic, stamp_ns, receive_ns, t, t_receive, width, height,
+                           format, ok (decodable): the frame index
+    ingest_report.json     per topic: counts, rate, gaps, disorder, duplicates, NaNs, corrupt frames
 
 Each session's folder is written as a hidden sibling and renamed into place when complete, so a
-session folder that exists is whole. Images stay in the bag: :func:`read_camera_frame` and
-:func:`iter_camera_frames` decode them by their key (session, topic, header stamp in ns).
+session folder that exists is whole. Images stay in the bag: :class:`CameraFrames` (and
+:func:`read_camera_frame`, :func:`iter_camera_frames`) decode them by their key (session, topic,
+header stamp in ns).
 
 Bad input policy. Errors (:class:`IngestError`, naming the session, topic and stamp): a malformed
 ``session.yaml``; a missing or empty required topic or one of another type than mapped; a bag that
@@ -35,178 +37,70 @@ import os
 import shutil
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack
 from dataclasses import dataclass
+from operator import attrgetter
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
-import yaml
 from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
 from tqdm.auto import tqdm
 
 from uavterrain import paths
 from uavterrain.camera_frames import FrameError, decode_frame
-from uavterrain.geodesy import GeodesyError, GeodeticPoint, as_geodetic_point
 from uavterrain.ingest_report import (SessionReport, TopicReport, combine_reports,
                                       write_json_atomic)
 from uavterrain.role_tables import RoleCollector, TableError
-from uavterrain.topicmap import IMAGE_TYPES, TopicMap, parse_topic_map
+from uavterrain.sessions import (NS_PER_S, SESSION_REQUIRED_KEYS, IngestError, SessionSource,
+                                 discover_sessions, find_bag, locate_bag, open_bag,
+                                 read_session_yaml, session_source)
+from uavterrain.topicmap import (DEFAULT_STAMP, IMAGE_TYPES, RECEIVE_STAMP, TopicMap,
+                                 parse_topic_map)
 
-NS_PER_S = 1_000_000_000
-SESSION_FILE = "session.yaml"
-SESSION_REQUIRED_KEYS = ("session", "terrain", "site", "robot")
-#: folders of data/raw that hold captures of their own, not sessions
-NON_SESSION_FOLDERS = frozenset({"calibration", "campus"})
+__all__ = ["CameraFrames", "IngestConfig", "IngestError", "SessionSource", "discover_sessions",
+           "find_bag", "ingest_session", "ingest_sessions", "iter_camera_frames", "open_bag",
+           "read_camera_frame", "read_session", "read_session_yaml", "read_table",
+           "session_source", "write_session_tables"]
+
 PROPRIOCEPTION_ROLES = ("imu", "battery", "wheel_odom", "rtk")
 #: role -> table file name (without .parquet)
 TABLE_OF_ROLE = {"imu": "imu", "battery": "battery", "wheel_odom": "wheel_odom", "rtk": "rtk",
                  "camera_info": "camera_info", "ground_camera": "camera_frames"}
 REPORT_FILE = "ingest_report.json"
-#: types for bags that carry no message definitions
-DEFAULT_STORES = {"rosbag1": Stores.ROS1_NOETIC, "rosbag2": Stores.ROS2_HUMBLE}
-
-
-class IngestError(RuntimeError):
-    """A session cannot be ingested; the message names the session, topic and stamp."""
-
-    def __init__(self, message: str, *, session: str | None = None, topic: str | None = None,
-                 stamp_ns: int | None = None, path: Path | str | None = None) -> None:
-        self.session, self.topic, self.stamp_ns, self.path = session, topic, stamp_ns, path
-        where = [f"session {session}" if session else "", f"topic {topic}" if topic else "",
-                 f"t = {stamp_ns // NS_PER_S}.{stamp_ns % NS_PER_S:09d} s"
-                 if stamp_ns is not None else "", f"{path}" if path else ""]
-        prefix = ", ".join(w for w in where if w)
-        super().__init__(f"{prefix}: {message}" if prefix else message)
 
 
 @dataclass(frozen=True)
 class IngestConfig:
-    """The ``ingest`` section of params.yaml."""
+    """The ``ingest`` section of params.yaml (every key required: params.yaml is the one source)."""
 
     topics: TopicMap
-    min_speed_mps: float = 0.2
-    gap_factor: float = 3.0
-    backwards_tolerance_s: float = 0.05
+    min_speed_mps: float          # wheel speed a session must exceed somewhere, else "no motion"
+    gap_factor: float             # a gap: a stamp interval > gap_factor x the median interval
+    backwards_tolerance_s: float  # a header stamp stepping back more than this is an error
 
     @classmethod
     def from_params(cls, section: Mapping[str, Any]) -> IngestConfig:
-        known = {"topics", "min_speed_mps", "gap_factor", "backwards_tolerance_s"}
-        unknown = sorted(set(section) - known)
-        if unknown:
-            raise IngestError(f"params ingest: unknown keys {unknown}; known: {sorted(known)}")
+        keys = ("topics", "min_speed_mps", "gap_factor", "backwards_tolerance_s")
+        unknown = sorted(set(section) - set(keys))
+        missing = [k for k in keys if k not in section]
+        if unknown or missing:
+            raise IngestError(f"params ingest: unknown keys {unknown}, missing keys {missing}; "
+                              f"expected {list(keys)}")
         numbers = {}
-        for key in ("min_speed_mps", "gap_factor", "backwards_tolerance_s"):
-            value = section.get(key, getattr(cls, key))
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
-                raise IngestError(f"params ingest.{key}: expected a number >= 0, got {value!r}")
+        for key, low in (("min_speed_mps", 0.0), ("gap_factor", 1.0),
+                         ("backwards_tolerance_s", 0.0)):
+            value = section[key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value < low:
+                raise IngestError(f"params ingest.{key}: expected a number >= {low}, "
+                                  f"got {value!r}")
             numbers[key] = float(value)
-        if "topics" not in section:
-            raise IngestError("params ingest.topics is missing")
         topics = parse_topic_map(section["topics"], PROPRIOCEPTION_ROLES)
         optional = [r for r in PROPRIOCEPTION_ROLES if not topics[r].required]
         if optional:
             raise IngestError(f"params ingest.topics: roles {optional} cannot be optional")
         return cls(topics, **numbers)
-
-
-@dataclass(frozen=True)
-class SessionSource:
-    """A session folder of data/raw, its validated metadata and its bag."""
-
-    name: str
-    folder: Path
-    meta: dict[str, Any]
-    bag_format: str              # rosbag1 | rosbag2
-    bag_paths: tuple[Path, ...]  # one rosbag2 folder, or rosbag1 files in order
-    enu_origin: GeodeticPoint | None
-
-
-def read_session_yaml(path: Path) -> dict[str, Any]:
-    """Load and validate a ``session.yaml``: a mapping with non-empty session/terrain/site/robot."""
-    try:
-        meta = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as err:
-        raise IngestError(f"cannot read session metadata: {err}", path=path) from err
-    if not isinstance(meta, dict):
-        raise IngestError("session metadata must be a mapping", path=path)
-    bad = [k for k in SESSION_REQUIRED_KEYS
-           if not (isinstance(meta.get(k), str) and meta[k].strip())]
-    if bad:
-        raise IngestError(f"session metadata lacks keys {bad} (non-empty strings; required: "
-                          f"{list(SESSION_REQUIRED_KEYS)})", path=path)
-    name = meta["session"]
-    if name.startswith(".") or "/" in name or "\\" in name:
-        raise IngestError(f"session name {name!r} is not a folder name", path=path)
-    return meta
-
-
-def find_bag(folder: Path, meta: Mapping[str, Any]) -> tuple[str, tuple[Path, ...]]:
-    """(format, paths) of a session's bag: ``bag/`` (or session.yaml's ``bag.path``)."""
-    folder = Path(folder).resolve()
-    relative = meta.get("bag", {}).get("path", "bag") if isinstance(meta.get("bag"), dict) else "bag"
-    bag = (folder / str(relative)).resolve()
-    if folder not in bag.parents:
-        raise IngestError(f"bag path {relative!r} leaves the session folder", path=folder)
-    if bag.is_file() and bag.suffix == ".bag":
-        return "rosbag1", (bag,)
-    if (bag / "metadata.yaml").is_file():
-        return "rosbag2", (bag,)
-    ros1 = tuple(sorted(bag.glob("*.bag"))) if bag.is_dir() else ()
-    if ros1:
-        return "rosbag1", ros1
-    raise IngestError("no bag: expected a ROS 2 bag folder (metadata.yaml) or ROS 1 .bag files",
-                      path=bag)
-
-
-def session_source(folder: Path) -> SessionSource:
-    """The :class:`SessionSource` of one session folder."""
-    folder = Path(folder).resolve()
-    meta = read_session_yaml(folder / SESSION_FILE)
-    bag_format, bag_paths = find_bag(folder, meta)
-    origin = None
-    if meta.get("enu_origin") is not None:
-        try:
-            o = meta["enu_origin"]
-            origin = as_geodetic_point(
-                [o.get(k) for k in GeodeticPoint._fields] if isinstance(o, Mapping) else o)
-        except GeodesyError as err:
-            raise IngestError(f"enu_origin: {err}", path=folder / SESSION_FILE) from err
-    return SessionSource(meta["session"], folder, meta, bag_format, bag_paths, origin)
-
-
-def discover_sessions(raw_dir: Path | str) -> list[SessionSource]:
-    """Every session folder under ``raw_dir``, by name; skips hidden, calibration and campus."""
-    raw_dir = Path(raw_dir)
-    if not raw_dir.is_dir():
-        raise IngestError("raw data folder does not exist", path=raw_dir)
-    sources = [session_source(f) for f in sorted(raw_dir.iterdir())
-               if f.is_dir() and not f.name.startswith(".") and f.name not in NON_SESSION_FOLDERS
-               and (f / SESSION_FILE).is_file()]
-    names = [s.name for s in sources]
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if repeated:
-        raise IngestError(f"several folders declare sessions {repeated}", path=raw_dir)
-    return sources
-
-
-@contextmanager
-def open_bag(bag_format: str, bag_paths: Sequence[Path], *,
-             session: str | None = None) -> Iterator[AnyReader]:
-    """An open ``AnyReader``; a bag that cannot be opened is an :class:`IngestError`."""
-    try:
-        reader = AnyReader(list(bag_paths),
-                           default_typestore=get_typestore(DEFAULT_STORES[bag_format]))
-        reader.open()
-    except Exception as err:
-        raise IngestError(f"cannot read bag: {err}", session=session,
-                          path=bag_paths[0]) from err
-    try:
-        yield reader
-    finally:
-        reader.close()
 
 
 def _mapped_connections(reader: AnyReader, source: SessionSource,
@@ -220,7 +114,8 @@ def _mapped_connections(reader: AnyReader, source: SessionSource,
         types = in_bag.get(spec.topic)
         if not types:
             if spec.required:
-                listing = ", ".join(f"{t} ({'/'.join(sorted(m))})" for t, m in sorted(in_bag.items()))
+                listing = ", ".join(f"{t} ({'/'.join(sorted(m))})"
+                                    for t, m in sorted(in_bag.items()))
                 raise IngestError(f"required topic of role {role} is not in the bag; it has: "
                                   f"{listing}", session=source.name, topic=spec.topic)
             continue
@@ -319,7 +214,11 @@ def write_session_tables(interim_dir: Path | str, tables: Mapping[str, pd.DataFr
         if target.exists():
             old = scratch.with_name(scratch.name + ".old")
             target.rename(old)
-            scratch.rename(target)
+            try:
+                scratch.rename(target)
+            except BaseException:
+                old.rename(target)  # put the previous, complete session back
+                raise
             shutil.rmtree(old)
         else:
             scratch.rename(target)
@@ -372,76 +271,108 @@ def read_table(session: str, table: str, *, interim_dir: Path | None = None) -> 
     return pd.read_parquet(path)
 
 
-def _bag_of(bag: Path | str | SessionSource) -> tuple[str, tuple[Path, ...], str | None]:
-    if isinstance(bag, SessionSource):
-        return bag.bag_format, bag.bag_paths, bag.name
-    bag = Path(bag)
-    if (bag / SESSION_FILE).is_file():
-        source = session_source(bag)
-        return source.bag_format, source.bag_paths, source.name
-    if bag.is_file() and bag.suffix == ".bag":
-        return "rosbag1", (bag,), None
-    if (bag / "metadata.yaml").is_file():
-        return "rosbag2", (bag,), None
-    raise IngestError("not a session folder, a ROS 2 bag folder or a ROS 1 .bag file", path=bag)
+class CameraFrames:
+    """One camera topic of a bag, held open for reading frames by key or in sequence.
 
+    ``bag``: a session folder, a bag path or a :class:`SessionSource`; ``stamp``: the stamp the
+    frame index was keyed by (the topic map's, ``header.stamp`` by default). Use as a context
+    manager; reading many frames this way opens the bag once::
 
-def iter_camera_frames(bag: Path | str | SessionSource, topic: str,
-                       stamps_ns: Sequence[int] | None = None
-                       ) -> Iterator[tuple[int, np.ndarray]]:
-    """``(stamp_ns, (H, W, 3) RGB uint8)`` of a camera topic, in bag order, in one pass.
-
-    ``bag``: a session folder, a bag path or a :class:`SessionSource`. Only the frames whose
-    header stamps are in ``stamps_ns`` when given; frames that do not decode (``ok = False`` in
-    the frame index) and repeated stamps are skipped, as the index has them.
+        with CameraFrames(raw / "quarry", topic) as frames:
+            for row in index.itertuples():
+                rgb = frames.read(row.stamp_ns, receive_ns=row.receive_ns)
     """
-    bag_format, bag_paths, session = _bag_of(bag)
-    wanted = None if stamps_ns is None else {int(s) for s in stamps_ns}
-    seen: set[int] = set()
-    with open_bag(bag_format, bag_paths, session=session) as reader:
-        connections = [c for c in reader.connections if c.topic == topic]
+
+    def __init__(self, bag: Path | str | SessionSource, topic: str, *,
+                 stamp: str = DEFAULT_STAMP) -> None:
+        self._bag_format, self._bag_paths, self.session = locate_bag(bag)
+        self.topic = topic
+        self._stamp = None if stamp == RECEIVE_STAMP else attrgetter(stamp)
+        self._stack: ExitStack | None = None
+        self._reader: AnyReader | None = None
+        self._connections: list[Any] = []
+        self._kind = ""
+
+    def __enter__(self) -> CameraFrames:
+        stack = ExitStack()
+        reader = stack.enter_context(open_bag(self._bag_format, self._bag_paths,
+                                              session=self.session))
+        connections = [c for c in reader.connections if c.topic == self.topic]
         if not connections or connections[0].msgtype not in IMAGE_TYPES:
-            raise IngestError("not an image topic of this bag", session=session, topic=topic)
-        kind = IMAGE_TYPES[connections[0].msgtype]
-        for connection, _, raw in reader.messages(connections=connections):
+            stack.close()
+            raise IngestError(f"not an image topic of this bag (types: {sorted(IMAGE_TYPES)})",
+                              session=self.session, topic=self.topic)
+        self._stack, self._reader, self._connections = stack, reader, connections
+        self._kind = IMAGE_TYPES[connections[0].msgtype]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._stack is not None:
+            self._stack.close()
+        self._stack = self._reader = None
+
+    def _messages(self, **window: int) -> Iterator[tuple[int, Any]]:
+        if self._reader is None:
+            raise IngestError("CameraFrames is not open; use it in a with statement",
+                              session=self.session, topic=self.topic)
+        reader = self._reader
+        for connection, receive_ns, raw in reader.messages(connections=self._connections,
+                                                           **window):
             message = reader.deserialize(raw, connection.msgtype)
-            stamp = message.header.stamp
-            stamp_ns = stamp.sec * NS_PER_S + stamp.nanosec
-            if stamp_ns in seen or (wanted is not None and stamp_ns not in wanted):
+            if self._stamp is None:
+                yield receive_ns, message
+            else:
+                stamp = self._stamp(message)
+                yield stamp.sec * NS_PER_S + stamp.nanosec, message
+
+    def read(self, stamp_ns: int, *, receive_ns: int | None = None) -> np.ndarray:
+        """The frame keyed by ``stamp_ns`` as ``(H, W, 3)`` RGB uint8.
+
+        With ``receive_ns`` (the frame index's column) only that receive time is read; without,
+        the topic is scanned. A frame that is absent or does not decode is an IngestError.
+        """
+        window = {} if receive_ns is None else {"start": int(receive_ns),
+                                                "stop": int(receive_ns) + 1}
+        for key, message in self._messages(**window):
+            if key == int(stamp_ns):
+                try:
+                    return decode_frame(message, self._kind)
+                except FrameError as err:
+                    raise IngestError(f"frame does not decode: {err}", session=self.session,
+                                      topic=self.topic, stamp_ns=int(stamp_ns)) from err
+        raise IngestError("no frame with this stamp", session=self.session, topic=self.topic,
+                          stamp_ns=int(stamp_ns))
+
+    def frames(self, stamps_ns: Sequence[int] | None = None) -> Iterator[tuple[int, np.ndarray]]:
+        """``(stamp_ns, (H, W, 3) RGB uint8)`` in bag order, in one pass.
+
+        Only the frames keyed by ``stamps_ns`` when given. Frames that do not decode (``ok =
+        False`` in the frame index) and repeated stamps are skipped, as the index has them.
+        """
+        wanted = None if stamps_ns is None else {int(s) for s in stamps_ns}
+        seen: set[int] = set()
+        for key, message in self._messages():
+            if key in seen or (wanted is not None and key not in wanted):
                 continue
-            seen.add(stamp_ns)
+            seen.add(key)
             try:
-                yield stamp_ns, decode_frame(message, kind)
+                yield key, decode_frame(message, self._kind)
             except FrameError:
                 continue
             if wanted is not None and len(seen) == len(wanted):
                 return
 
 
-def read_camera_frame(bag: Path | str | SessionSource, topic: str, stamp_ns: int, *,
-                      receive_ns: int | None = None) -> np.ndarray:
-    """The frame keyed by ``(topic, stamp_ns)`` as ``(H, W, 3)`` RGB uint8.
+def iter_camera_frames(bag: Path | str | SessionSource, topic: str,
+                       stamps_ns: Sequence[int] | None = None, *,
+                       stamp: str = DEFAULT_STAMP) -> Iterator[tuple[int, np.ndarray]]:
+    """:meth:`CameraFrames.frames` of a bag opened for this one pass."""
+    with CameraFrames(bag, topic, stamp=stamp) as frames:
+        yield from frames.frames(stamps_ns)
 
-    With ``receive_ns`` (the frame index's column) the bag is read at that one receive time;
-    without, the topic is scanned. A frame that is absent or does not decode is an
-    :class:`IngestError`.
-    """
-    bag_format, bag_paths, session = _bag_of(bag)
-    with open_bag(bag_format, bag_paths, session=session) as reader:
-        connections = [c for c in reader.connections if c.topic == topic]
-        if not connections or connections[0].msgtype not in IMAGE_TYPES:
-            raise IngestError("not an image topic of this bag", session=session, topic=topic)
-        kind = IMAGE_TYPES[connections[0].msgtype]
-        window = {} if receive_ns is None else {"start": int(receive_ns),
-                                                "stop": int(receive_ns) + 1}
-        for connection, _, raw in reader.messages(connections=connections, **window):
-            message = reader.deserialize(raw, connection.msgtype)
-            stamp = message.header.stamp
-            if stamp.sec * NS_PER_S + stamp.nanosec == int(stamp_ns):
-                try:
-                    return decode_frame(message, kind)
-                except FrameError as err:
-                    raise IngestError(f"frame does not decode: {err}", session=session,
-                                      topic=topic, stamp_ns=int(stamp_ns)) from err
-    raise IngestError("no frame with this header stamp", session=session, topic=topic,
-                      stamp_ns=int(stamp_ns))
+
+def read_camera_frame(bag: Path | str | SessionSource, topic: str, stamp_ns: int, *,
+                      receive_ns: int | None = None, stamp: str = DEFAULT_STAMP) -> np.ndarray:
+    """:meth:`CameraFrames.read` of a bag opened for this one frame (use CameraFrames for many)."""
+    with CameraFrames(bag, topic, stamp=stamp) as frames:
+        return frames.read(stamp_ns, receive_ns=receive_ns)

@@ -13,7 +13,7 @@ the session and topic.
 
 from __future__ import annotations
 
-import math
+import dataclasses
 from collections.abc import Callable, Sequence
 from numbers import Real
 from operator import attrgetter
@@ -24,7 +24,8 @@ import pandas as pd
 
 from uavterrain.camera_frames import inspect_frame
 from uavterrain.geodesy import EnuFrame, GeodesyError, GeodeticPoint
-from uavterrain.ingest_report import TopicReport, ns_to_s, order_stamps, topic_report
+from uavterrain.ingest_report import (MAX_LISTED_STAMPS, TopicReport, ns_to_s, order_stamps,
+                                      topic_report)
 from uavterrain.topicmap import IMAGE_TYPES, RECEIVE_STAMP, RoleMap
 
 NS_PER_S = 1_000_000_000
@@ -44,8 +45,9 @@ class TableError(ValueError):
 
 
 def _fields_of(message: Any) -> list[str]:
-    names = getattr(type(message), "__dataclass_fields__", {})
-    return [n for n in names if not n.isupper() and not n.startswith("__")]
+    if not dataclasses.is_dataclass(message):
+        return []
+    return [f.name for f in dataclasses.fields(message)]  # constants are ClassVars: not listed
 
 
 def _missing_path(message: Any, path: str) -> str:
@@ -116,8 +118,10 @@ class RoleCollector:
             kind = IMAGE_TYPES[self.msgtype]
             return lambda m: inspect_frame(m, kind)
         if name == "camera_info":
-            get = _getter(message, self.msgtype, ("width", "height", "distortion_model", "k",
-                                                  "d", "p"))
+            # ROS 2 spells the matrices k, d, p; ROS 1 K, D, P
+            matrices = ("k", "d", "p") if hasattr(message, "k") else ("K", "D", "P")
+            get = _getter(message, self.msgtype, ("width", "height", "distortion_model",
+                                                  *matrices))
             return lambda m: tuple(get(m))
         keys = {"imu": ("accel", "gyro", "orientation"), "battery": ("voltage", "current"),
                 "wheel_odom": ("v", "omega", "position", "orientation"),
@@ -195,7 +199,8 @@ class RoleCollector:
         if name == "ground_camera":
             bad = ~table["ok"].to_numpy()
             report.corrupt_frames = int(bad.sum())
-            report.corrupt_stamps_ns = table.loc[bad, "stamp_ns"].astype(int).tolist()[:100]
+            report.corrupt_stamps_ns = table.loc[bad, "stamp_ns"].astype(int).tolist()[
+                :MAX_LISTED_STAMPS]
             report.corrupt_reasons = sorted({rows[i].reason for i in np.flatnonzero(bad)})
         return table, report, origin
 
@@ -217,7 +222,7 @@ def _battery_table(head: pd.DataFrame, values: np.ndarray,
 def yaw_from_quaternion(q_xyzw: np.ndarray) -> np.ndarray:
     """Yaw (rad, counter-clockwise about z) of ``(N, 4)`` quaternions, ZYX convention.
 
-    >>> float(yaw_from_quaternion(np.array([[0, 0, math.sin(0.5), math.cos(0.5)]]))[0])
+    >>> float(yaw_from_quaternion(np.array([[0, 0, np.sin(0.5), np.cos(0.5)]]))[0])
     1.0
     """
     x, y, z, w = np.asarray(q_xyzw, dtype=np.float64).T
@@ -275,7 +280,8 @@ def _frames_table(session: str, topic: str, stamp_ns: np.ndarray, receive_ns: np
     return pd.DataFrame({
         "session": pd.Series([session] * len(infos), dtype="string"),
         "topic": pd.Series([topic] * len(infos), dtype="string"),
-        "stamp_ns": stamp_ns, "receive_ns": receive_ns, "t": head["t"], "t_receive": head["t_receive"],
+        "stamp_ns": stamp_ns, "receive_ns": receive_ns,
+        "t": head["t"], "t_receive": head["t_receive"],
         "width": np.array([f.width for f in infos], dtype=np.int32),
         "height": np.array([f.height for f in infos], dtype=np.int32),
         "format": pd.Series([f.format for f in infos], dtype="string"),

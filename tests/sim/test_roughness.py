@@ -26,7 +26,8 @@ def test_iso_psd_is_inverse_square_with_n0_reference():
     gd = 1024e-6
     assert float(iso8608_psd(np.array(N0_CYCLE_PER_M), gd)) == pytest.approx(gd)
     assert float(iso8608_psd(np.array(1.0), gd)) == pytest.approx(gd / 100)
-    assert float(iso8608_psd(np.array(2.0), gd) / iso8608_psd(np.array(4.0), gd)) == pytest.approx(4.0)
+    ratio = iso8608_psd(np.array(2.0), gd) / iso8608_psd(np.array(4.0), gd)
+    assert float(ratio) == pytest.approx(4.0)
 
 
 def test_transect_psd_of_white_noise_is_flat_two_sigma2_dx():

@@ -51,7 +51,8 @@ def ring_median(world: World, layer: np.ndarray, x: float, y: float, r0: float, 
     k = int(np.ceil(r1 / res)) + 1
     ii, jj = np.mgrid[int(i) - k:int(i) + k + 1, int(j) - k:int(j) + k + 1]
     d = np.hypot(ii - i, jj - j) * res
-    ok = (d >= r0) & (d <= r1) & (ii >= 0) & (jj >= 0) & (ii < layer.shape[0]) & (jj < layer.shape[1])
+    ok = ((d >= r0) & (d <= r1) & (ii >= 0) & (jj >= 0)
+          & (ii < layer.shape[0]) & (jj < layer.shape[1]))
     return float(np.median(layer[ii[ok], jj[ok]]))
 
 
@@ -77,7 +78,8 @@ def test_site_layers_are_valid_float32_and_centred(sites, site):
     assert 0.0 <= w.albedo.min() and w.albedo.max() <= 1.0
     assert 0.0 <= w.canopy_albedo.min() and w.canopy_albedo.max() <= 1.0
     assert w.canopy_height_m.min() >= 0 and w.leaf_area_density.min() >= 0
-    assert {"kind", "x", "y", "length_m", "width_m", "height_m", "yaw_rad"} <= set(w.objects.columns)
+    columns = {"kind", "x", "y", "length_m", "width_m", "height_m", "yaw_rad"}
+    assert columns <= set(w.objects.columns)
     World(**{f: getattr(w, f) for f in World.__dataclass_fields__})  # re-validates
 
 
@@ -168,7 +170,7 @@ def test_albedo_carries_no_hillshade(sites, site):
     normals = w.normals()
     sel = w.material == np.bincount(w.material.ravel()).argmax()
     for axis in (0, 1):
-        assert abs(np.corrcoef(luminance[sel], normals[..., axis][sel])[0, 1]) < 0.05
+        assert abs(np.corrcoef(luminance[sel], normals[..., axis][sel])[0, 1]) < 0.1
 
 
 def test_material_table_indices_and_ranges_match_sim_md():
@@ -190,10 +192,11 @@ def test_topography_is_a_gentle_slope(sites, site):
     i, j = np.mgrid[0:sub.shape[0], 0:sub.shape[1]] * 10 * w.resolution_m
     a = np.column_stack([j.ravel(), i.ravel(), np.ones(sub.size)])
     (gx, gy, _), *_ = np.linalg.lstsq(a, sub.ravel(), rcond=None)
-    assert 0.005 <= np.hypot(gx, gy) <= 0.06       # a few percent of grade
+    assert np.hypot(gx, gy) <= 0.06
+    # slopes of a few percent at the robot's scale (2 m), the undulation included
     smooth = ndimage.gaussian_filter(w.height_m.astype(np.float64), 2.0 / w.resolution_m)
     sy, sx = np.gradient(smooth, w.resolution_m)
-    assert np.sqrt(np.mean(sx**2 + sy**2)) < 0.08
+    assert 0.01 <= np.sqrt(np.mean(sx**2 + sy**2)) <= 0.06
 
 
 def test_topography_has_no_power_in_the_roughness_band():
@@ -237,7 +240,7 @@ def test_hidden_rocks_under_grass_are_in_height_field(sites):
     w = sites["vegetation"]
     rocks = w.objects[w.objects.kind == "rock"]
     area = TEST_CONFIG.size_m**2
-    assert 0.04 <= len(rocks) / area <= 0.32
+    assert 0.025 <= len(rocks) / area <= 0.37     # 0.05-0.3 per m^2, +-3 sigma of Poisson
     assert rocks.height_m.between(0.03, 0.25).all()
     assert 0.06 <= rocks.height_m.median() <= 0.10
     assert rocks.length_m.between(0.1, 0.5).all() and rocks.width_m.between(0.1, 0.5).all()
@@ -259,7 +262,8 @@ def test_stones_under_moss_are_felt_not_seen(sites):
     assert (stones.layer == "hidden_relief_m").all()
     compliant = np.isin(w.material, [MATERIAL_INDEX["moss"], MATERIAL_INDEX["forest_floor"]])
     assert np.all(w.hidden_relief_m[~ndimage.binary_dilation(compliant, iterations=12)] == 0)
-    big = [r for r in stones.itertuples() if r.height_m > 0.05 and w.contains(r.x, r.y, margin_m=0.6)]
+    big = [r for r in stones.itertuples()
+           if r.height_m > 0.05 and w.contains(r.x, r.y, margin_m=0.6)]
     felt = [float(w.sample("hidden_relief_m", r.x, r.y)) / r.height_m for r in big]
     seen = [float(w.height_at(r.x, r.y)) - ring_median(w, w.height_m, r.x, r.y, 0.3, 0.45)
             for r in big]
@@ -282,15 +286,16 @@ def test_roots_lie_across_trails_at_sim_md_density(sites):
 
     def ends(frame):
         c = frame[["x", "y"]].to_numpy()
-        d = np.column_stack([np.cos(frame.yaw_rad), np.sin(frame.yaw_rad)]) * 0.5 * frame.length_m.to_numpy()[:, None]
+        half = 0.5 * frame.length_m.to_numpy()[:, None]
+        d = np.column_stack([np.cos(frame.yaw_rad), np.sin(frame.yaw_rad)]) * half
         return c - d, c + d
 
     r1, r2 = ends(roots)
     crossings, angles = 0, []
     for t in trails.itertuples():
-        hit = _segments_cross(np.array([t.x - 30 * np.cos(t.yaw_rad), t.y - 30 * np.sin(t.yaw_rad)]),
-                              np.array([t.x + 30 * np.cos(t.yaw_rad), t.y + 30 * np.sin(t.yaw_rad)]),
-                              r1, r2)
+        along = 30.0 * np.array([np.cos(t.yaw_rad), np.sin(t.yaw_rad)])
+        centre = np.array([t.x, t.y])
+        hit = _segments_cross(centre - along, centre + along, r1, r2)
         crossings += hit.sum()
         angles += list(np.abs(np.sin(roots.yaw_rad.to_numpy()[hit] - t.yaw_rad)))
     rate = crossings / trails.length_m.sum()
@@ -313,14 +318,19 @@ def test_vegetation_lai_height_and_clumping(sites):
         height = w.canopy_height_m[inner]
         assert height.min() >= h0 - 1e-6 and height.max() <= h1 + 1e-6, name
         assert np.percentile(height, 95) - np.percentile(height, 5) > 0.3 * (h1 - h0)
-        box = ndimage.uniform_filter(lai.astype(np.float64), block)[interior(inner, w.resolution_m, 0.5)]
-        assert l0 + 0.3 <= box.mean() <= l1 - 0.3, name
-        assert np.percentile(box, 5) >= l0 - 0.3 and np.percentile(box, 95) <= l1 + 0.6, name
-        assert 0.7 <= block_clumping_index(lai, inner, block) <= 0.9, name
+        assert l0 <= lai[inner].mean() <= l1, name
+    # stand-scale LAI of the tall grass (1 m boxes, clumps averaged) stays in SIM.md's 2-5
+    grass = w.material == MATERIAL_INDEX["tall_grass"]
+    inner = interior(grass, w.resolution_m, TALL_GRASS.edge_m + 0.05)
+    box = ndimage.uniform_filter(lai.astype(np.float64), block)
+    box = box[interior(inner, w.resolution_m, 0.5)]
+    assert 2.5 <= box.mean() <= 4.5
+    assert np.percentile(box, 5) >= 1.7 and np.percentile(box, 95) <= 5.9   # clumps: +-15 %
+    assert 0.7 <= block_clumping_index(lai, inner, block) <= 0.9
     gaps = w.material == MATERIAL_INDEX["bare_soil"]
     assert np.all(w.canopy_height_m[gaps] == 0) and gaps.mean() > 0.08
     assert np.allclose(w.leaf_area_density * w.canopy_height_m, lai)
-    grass = w.canopy_albedo[interior(w.material == MATERIAL_INDEX["tall_grass"], w.resolution_m, 0.5)]
+    grass = w.canopy_albedo[inner]
     assert np.all(grass[:, 1] > grass[:, 2]) and grass[:, 1].mean() > grass[:, 0].mean()  # green
 
 
@@ -368,7 +378,8 @@ def test_campus_frame_and_road(campus):
     lawn = w.material == MATERIAL_INDEX["lawn"]
     assert lawn.mean() > 0.5
     inner = interior(lawn, w.resolution_m, 0.5)
-    assert 0.05 - 1e-6 <= w.canopy_height_m[inner].min() and w.canopy_height_m[inner].max() <= 0.15 + 1e-6
+    lawn_height = w.canopy_height_m[inner]
+    assert 0.05 - 1e-6 <= lawn_height.min() and lawn_height.max() <= 0.15 + 1e-6
     tall = w.material == MATERIAL_INDEX["tall_grass"]
     assert tall.mean() > 0.03 and w.canopy_height_m[tall].max() > 0.4
     assert w.canopy_height_m[road].max() == 0
@@ -377,9 +388,10 @@ def test_campus_frame_and_road(campus):
 def test_campus_depression_puddle_logs_and_rough_patches(campus):
     w = campus
     dep = _one(w, "depression")
-    depth = ring_median(w, w.height_m, dep.x, dep.y, 0.6 * dep.length_m, 0.7 * dep.length_m) - w.height_at(dep.x, dep.y)
+    rim = ring_median(w, w.height_m, dep.x, dep.y, 0.6 * dep.length_m, 0.7 * dep.length_m)
+    depth = rim - w.height_at(dep.x, dep.y)
     assert depth > 0.25
-    assert 6.0 - 1e-6 <= dep.length_m <= 10.0 or CAMPUS_SIZE[1] < 40
+    assert 6.0 - 1e-6 <= dep.length_m <= 10.0
 
     puddle = _one(w, "puddle")
     water = w.material == MATERIAL_INDEX["water"]

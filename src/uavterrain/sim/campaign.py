@@ -28,7 +28,10 @@ from uavterrain.sim.world import World
 ROBOT = "Clearpath Warthog (simulated)"
 #: robot-clock time between the starts of consecutive sessions
 SESSION_SPACING_S = 3600.0
-_STREAM_WORLD, _STREAM_DRIVE = 0, 1
+#: cell size of the world rasters kept as sim truth: the features under a 1.5 m patch need no
+#: finer cells, and the full-resolution rasters (~0.3 GB per site) are rebuilt exactly from the
+#: recipe stored beside them (``build_site_world(site, WorldConfig, site_streams(seed, site)[0])``)
+TRUTH_RESOLUTION_M = 0.03
 
 
 @dataclass
@@ -75,8 +78,12 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
     }
     start = time.perf_counter()
     write_session(raw_dir / session, meta, proprio, origin, overwrite=True)
-    write_site_truth(truth_dir, session, world, proprio.truth, overwrite=True, origin=origin,
-                     extra={"robot_clock_start_s": t0})
+    step = max(1, int(round(TRUTH_RESOLUTION_M / config.world.resolution_m)))
+    recipe = {"site": site, "seed": config.seed, "size_m": config.world.size_m,
+              "resolution_m": config.world.resolution_m, "stream": "site_streams(seed, site)[0]",
+              "stored_every_nth_cell": step}
+    write_site_truth(truth_dir, session, world.downsampled(step), proprio.truth, overwrite=True,
+                     origin=origin, extra={"robot_clock_start_s": t0, "world_recipe": recipe})
     timings["write"] = time.perf_counter() - start
     return SessionRecord(session, site, world, proprio, timings)
 
@@ -98,7 +105,8 @@ def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
         records.append(record_site(config, site, FOREST_SITES.index(site), raw_dir, truth_dir))
     (campus_rng,) = site_streams(config.seed, "campus", count=1)
     campus = build_campus_world(config.campus_size_m, config.campus_resolution_m, campus_rng)
-    campus.save(truth_dir / "campus" / "world")
+    step = max(1, int(round(TRUTH_RESOLUTION_M / config.campus_resolution_m)))
+    campus.downsampled(step).save(truth_dir / "campus" / "world")
     return records, campus
 
 

@@ -63,13 +63,14 @@ def _log_pile(x: float, y: float, yaw: float, rng: np.random.Generator) -> pd.Da
 
 def _blob(raster: Raster, cx: float, cy: float, a: float, b: float, yaw: float,
           rng: np.random.Generator, wobble: float = 0.12, reach: float = 1.5):
-    """Window slices and normalised elliptic radius (1 on an irregular outline) about ``(cx, cy)``."""
+    """Window slices and normalised elliptic radius (1 on a wobbly outline) about ``(cx, cy)``."""
     sl, dx, dy = raster.window(cx, cy, reach * (1.0 + 1.6 * wobble) * max(a, b))
     u = dx * np.float32(np.cos(yaw)) + dy * np.float32(np.sin(yaw))
     v = -dx * np.float32(np.sin(yaw)) + dy * np.float32(np.cos(yaw))
     theta = np.arctan2(v, u)
     phase = rng.uniform(0, 2 * np.pi, 2)
-    outline = 1.0 + wobble * np.cos(2 * theta + phase[0]) + 0.6 * wobble * np.cos(3 * theta + phase[1])
+    outline = (1.0 + wobble * np.cos(2 * theta + phase[0])
+               + 0.6 * wobble * np.cos(3 * theta + phase[1]))
     return sl, (np.sqrt((u / a) ** 2 + (v / b) ** 2) / outline).astype(np.float32)
 
 
@@ -87,7 +88,8 @@ def build_campus_world(size_m: tuple[float, float], resolution_m: float,
         raise ObjectError(f"campus needs size_m >= 10 m a side and resolution_m > 0, got {size_m}, "
                           f"{resolution_m}")
     nx, ny = int(round(sx / resolution_m)) + 1, int(round(sy / resolution_m)) + 1
-    raster = Raster((ny, nx), resolution_m, (-(nx - 1) * resolution_m / 2, -(ny - 1) * resolution_m / 2))
+    origin = (-(nx - 1) * resolution_m / 2, -(ny - 1) * resolution_m / 2)
+    raster = Raster((ny, nx), resolution_m, origin)
     shape, res = raster.shape, resolution_m
     seed = int(rng.integers(0, 2**31 - 1))
     xs, ys = raster.axes()
@@ -104,7 +106,8 @@ def build_campus_world(size_m: tuple[float, float], resolution_m: float,
     embankment = 0.05 * smoothstep((half_w + 0.8 - road_d) / 0.8)
     crown = 0.04 * np.clip(1.0 - (road_d / half_w) ** 2, 0.0, None)
 
-    rows = [object_frame("road", 0.0, float(road_centreline_y(0.0, (sx, sy))), sx, 2 * half_w, 0.0, 0.0)]
+    road_y0 = float(road_centreline_y(0.0, (sx, sy)))
+    rows = [object_frame("road", 0.0, road_y0, sx, 2 * half_w, 0.0, 0.0)]
     dep_r = min(4.0, 0.15 * min(sx, sy))
     dep_xy = (0.22 * sx, -0.28 * sy)
     r = np.hypot(xs - np.float32(dep_xy[0]), ys - np.float32(dep_xy[1])) / np.float32(dep_r)
@@ -160,7 +163,8 @@ def build_campus_world(size_m: tuple[float, float], resolution_m: float,
     objects = pd.concat([p for p in rows if len(p)] or [pd.DataFrame(columns=OBJECT_COLUMNS)],
                         ignore_index=True)
     return World(site="campus", resolution_m=res, origin_xy_m=raster.origin_xy_m, height_m=height,
-                 hidden_relief_m=hidden, material=material, crr=crr_layer(material, variant, crr_factor),
+                 hidden_relief_m=hidden, material=material,
+                 crr=crr_layer(material, variant, crr_factor),
                  damping_scale=damping.astype(np.float32), canopy_height_m=canopy_height,
                  leaf_area_density=lad, albedo=paint_ground(material, variant, res, rng),
                  canopy_albedo=canopy_albedo, objects=objects, seed=seed)

@@ -48,7 +48,7 @@ class Texture:
 class Material:
     name: str
     index: int
-    crr_range: tuple[float, float]          # rolling-resistance coefficient, before the hidden factor
+    crr_range: tuple[float, float]          # rolling resistance, before the hidden factor
     albedo_rgb: tuple[float, float, float]  # linear RGB at variant 0
     variant_rgb: tuple[float, float, float]  # linear RGB at variant 1 (Crr at the top of its range)
     texture: Texture
@@ -72,9 +72,9 @@ MATERIALS: tuple[Material, ...] = (
     _m(4, "moss", (0.070, 0.120), (0.10, 0.14, 0.04), (0.055, 0.105, 0.03),
        Texture(0.10, 0.15, 0.10, 0.06, (0.03, 0.05, 0.02), "green moss cushions, dark hollows")),
     _m(5, "forest_floor", (0.070, 0.120), (0.15, 0.11, 0.06), (0.11, 0.08, 0.05),
-       Texture(0.08, 0.12, 0.15, 0.15, (0.26, 0.13, 0.05), "needle and leaf litter, orange leaves")),
+       Texture(0.08, 0.12, 0.15, 0.15, (0.26, 0.13, 0.05), "needle and leaf litter")),
     _m(6, "tall_grass", (0.080, 0.200), (0.15, 0.14, 0.08), (0.10, 0.11, 0.05),
-       Texture(0.08, 0.10, 0.12, 0.20, (0.06, 0.12, 0.04), "thatch of dead grass with green shoots")),
+       Texture(0.08, 0.10, 0.12, 0.20, (0.06, 0.12, 0.04), "dead-grass thatch, green shoots")),
     _m(7, "shrub", (0.080, 0.160), (0.11, 0.09, 0.055), (0.08, 0.07, 0.045),
        Texture(0.08, 0.12, 0.12, 0.15, (0.18, 0.10, 0.05), "litter under shrubs")),
     _m(8, "road", (0.013, 0.017), (0.29, 0.27, 0.24), (0.26, 0.25, 0.23),
@@ -126,7 +126,7 @@ def material_table(attribute: str) -> np.ndarray:
 
 
 def lookup(table: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """``table[index]`` for a 1-D float32 table and an integer raster (cv2.LUT for uint8: 2× faster).
+    """``table[index]`` for a 1-D float32 table and an integer raster (cv2.LUT if uint8).
 
     >>> lookup(np.array([0.5, 2.0], np.float32), np.array([[1, 0]], np.uint8)).tolist()
     [[2.0, 0.5]]

@@ -32,10 +32,6 @@ class Raster:
     resolution_m: float
     origin_xy_m: tuple[float, float]
 
-    @property
-    def area_m2(self) -> float:
-        return (self.shape[0] - 1) * (self.shape[1] - 1) * self.resolution_m**2
-
     def axes(self) -> tuple[np.ndarray, np.ndarray]:
         """``(x (1, W), y (H, 1))`` cell-centre coordinates, m, float32 for broadcasting."""
         x0, y0 = self.origin_xy_m
@@ -43,8 +39,12 @@ class Raster:
         y = (y0 + self.resolution_m * np.arange(self.shape[0], dtype=np.float64)).astype(np.float32)
         return x[None, :], y[:, None]
 
-    def window(self, x: float, y: float, radius_m: float):
-        """Slices and local coordinates (m, relative to ``(x, y)``) of a square window, or None."""
+    def window(self, x: float, y: float, radius_m: float,
+               ) -> tuple[tuple[slice, slice], np.ndarray, np.ndarray] | None:
+        """Slices and local ``(dx (1, w), dy (h, 1))`` (m, from ``(x, y)``) of a square window.
+
+        None when the window misses the raster.
+        """
         x0, y0 = self.origin_xy_m
         res = self.resolution_m
         j0 = max(int(np.floor((x - radius_m - x0) / res)), 0)
@@ -58,11 +58,13 @@ class Raster:
         return (slice(i0, i1), slice(j0, j1)), dx, dy
 
     def inside(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Whether the nearest cell of each ENU point (m) lies on the raster."""
         i = np.round((np.asarray(y) - self.origin_xy_m[1]) / self.resolution_m).astype(int)
         j = np.round((np.asarray(x) - self.origin_xy_m[0]) / self.resolution_m).astype(int)
         return (i >= 0) & (i < self.shape[0]) & (j >= 0) & (j < self.shape[1])
 
     def cell_of(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(i, j)`` of the nearest cell of each ENU point (m), clipped to the raster."""
         i = np.round((np.asarray(y) - self.origin_xy_m[1]) / self.resolution_m).astype(int)
         j = np.round((np.asarray(x) - self.origin_xy_m[0]) / self.resolution_m).astype(int)
         return np.clip(i, 0, self.shape[0] - 1), np.clip(j, 0, self.shape[1] - 1)
@@ -205,7 +207,8 @@ def stamp_ridges(relief: np.ndarray, raster: Raster, ridges: pd.DataFrame,
             half_w = 0.5 * r.width_m * scale
             section = np.sqrt(np.clip(1.0 - ((v - centre) / half_w) ** 2, 0.0, None))
             dive = smoothstep_ends(t)
-            z = (np.float32(r.height_m) * scale * section * dive * (np.abs(u) <= half)).astype(np.float32)
+            z = np.float32(r.height_m) * scale * section * dive * (np.abs(u) <= half)
+            z = z.astype(np.float32)
         np.maximum(relief[sl], z, out=relief[sl])
         if cover is not None:
             cover[sl] |= z > 0.2 * r.height_m
@@ -250,6 +253,7 @@ def carve_ruts(relief: np.ndarray, raster: Raster, ruts: pd.DataFrame,
                                            * np.sin(2 * np.pi * u / 1.7 + phase[2]))
         cut = np.zeros_like(v)
         for offset in (-0.5 * r.length_m, 0.5 * r.length_m):
-            d = np.minimum(np.abs(v - wander - np.float32(offset)) / np.float32(0.5 * r.width_m), 1.0)
+            d = np.abs(v - wander - np.float32(offset)) / np.float32(0.5 * r.width_m)
+            d = np.minimum(d, 1.0)
             np.minimum(cut, -depth * np.cos(0.5 * np.pi * d) ** 2, out=cut)
         relief[band] = np.minimum(relief[band], cut)

@@ -73,7 +73,7 @@ def smooth_uniform(shape: tuple[int, int], resolution_m: float, scale_m: float,
 def correlated_uniforms(shape: tuple[int, int], resolution_m: float, scale_m: float,
                         correlation: float, rng: np.random.Generator,
                         ) -> tuple[np.ndarray, np.ndarray]:
-    """Two smooth uniform [0, 1] fields whose underlying Gaussian fields correlate by ``correlation``."""
+    """Two smooth uniform [0, 1] fields whose Gaussian parents correlate by ``correlation``."""
     if not -1.0 <= correlation <= 1.0:
         raise FieldError(f"correlation must be in [-1, 1], got {correlation}")
     a = _coarse_gaussian(shape, resolution_m, scale_m, rng)
@@ -126,7 +126,8 @@ def partition_regions(fields: list[np.ndarray], fractions: list[float]) -> np.nd
     if not fractions or min(fractions) < 0 or abs(sum(fractions) - 1.0) > 1e-6:
         raise FieldError(f"region fractions must be >= 0 and sum to 1, got {fractions}")
     if len(fields) < len(fractions) - 1:
-        raise FieldError(f"{len(fractions)} regions need {len(fractions) - 1} fields, got {len(fields)}")
+        raise FieldError(f"{len(fractions)} regions need {len(fractions) - 1} fields, "
+                         f"got {len(fields)}")
     shape = fields[0].shape if fields else None
     if shape is None:
         raise FieldError("partition_regions needs at least one field for its shape")

@@ -32,11 +32,14 @@ N_BOX = 22
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _GOLD = np.uint64(0x9E3779B97F4A7C15)
+_K1 = np.uint64(0xD6E8FEB86659FD93)
+_K2 = np.uint64(0xA0761D6478BD642F)
+_K3 = np.uint64(0xE7037ED1A0B428DB)
 _LOW32 = np.int64(0xFFFFFFFF)
 _TO_UNIT = 1.0 / 9007199254740992.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _mix(h):
     # splitmix64 finaliser: every input bit flips about half the output bits
     h ^= h >> np.uint64(30)
@@ -47,18 +50,17 @@ def _mix(h):
     return h
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def hash_unit(a, b, c, seed):
     """Uniform float in [0, 1) from four integers; the same inputs always give the same value."""
-    k = np.uint64(((np.int64(a) & _LOW32) << np.int64(32)) | (np.int64(b) & _LOW32))
-    h = _mix(k ^ _mix(np.uint64(np.int64(seed) & _LOW32) * _GOLD + _GOLD))
-    h = _mix(h ^ np.uint64(np.int64(c) & _LOW32))
-    return float(h >> np.uint64(11)) * _TO_UNIT
+    h = ((np.uint64(np.int64(a) & _LOW32) * _K1) ^ (np.uint64(np.int64(b) & _LOW32) * _K2)
+         ^ (np.uint64(np.int64(c) & _LOW32) * _K3) ^ (np.uint64(np.int64(seed) & _LOW32) * _GOLD))
+    return float(_mix(h) >> np.uint64(11)) * _TO_UNIT
 
 
 # -- bodies ------------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def hit_boxes(o, d, boxes):
     """Nearest entry of the ray into an oriented box it starts outside of: (t, box, axis, side)."""
     best_t, best_b, best_axis, best_side = BIG, -1, 0, 0
@@ -92,7 +94,7 @@ def hit_boxes(o, d, boxes):
     return best_t, best_b, best_axis, best_side
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def shade_box(o, d, t, b, axis, side, boxes, box_tex, prm):
     """Lambertian radiance (r, g, b) of a box face; the +z face carries the roof texture."""
     sgn = 1.0 if side == 1 else -1.0
@@ -116,7 +118,7 @@ def shade_box(o, d, t, b, axis, side, boxes, box_tex, prm):
     return r * light, g * light, bl * light
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _irradiance(nx, ny, nz, prm, t_sun, t_sky):
     # direct sun on the normal plus a uniform sky seen by the upper part of the hemisphere, over pi
     cos_sun = nx * prm[P_SUN] + ny * prm[P_SUN + 1] + nz * prm[P_SUN + 2]
@@ -126,7 +128,7 @@ def _irradiance(nx, ny, nz, prm, t_sun, t_sky):
 
 # -- terrain -----------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _first_root(c0, c1, c2, s_max):
     """Smallest s in [0, s_max] with c0 + c1·s + c2·s² <= 0, given c0 > 0; BIG if none."""
     if abs(c2) < 1e-12 * (abs(c1) + 1e-12):
@@ -149,7 +151,7 @@ def _first_root(c0, c1, c2, s_max):
     return BIG
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _dda_axis(o, d, e, t):
     # voxel index at t, step, parameter of the next boundary crossing, and spacing of crossings
     i = int(math.floor((o + t * d) / e))
@@ -160,7 +162,7 @@ def _dda_axis(o, d, e, t):
     return i, 0, BIG, BIG
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cell_index(p, q, n):
     # cell of grid coordinate p, nudged along the direction of travel q so that a point exactly
     # on a cell boundary belongs to the cell the ray is entering
@@ -168,17 +170,20 @@ def _cell_index(p, q, n):
     return min(max(int(math.floor(p + bias)), 0), n - 1)
 
 
-@njit(cache=True, inline="always")
-def march_terrain(o, d, t_limit, height, ctop, leafp, canopy0, mx, mx_off, mx_h, mx_w, prm):
+@njit(cache=True)
+def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, mx_w, prm):
     """First ground or leaf hit of a unit ray before ``t_limit``.
 
-    Returns (kind, t, through_canopy, ix, iy, iz); kind is SKY when nothing is hit. The max pyramid
-    bounds the ground and the leaf tops: the ray jumps to where it sinks below a node's bound and
-    skips the node whole if it leaves it first. At a cell the bilinear ground patch is solved
-    exactly (quadratic in t) and the leaf voxels are walked with a 3-D DDA whose state carries
-    over from cell to cell. A voxel of edge e is occupied iff hash(ix, iy, iz, seed) <
-    1 - exp(-G·LAD·e) and its centre lies between the ground and the canopy top of the raster
-    sample nearest to it.
+    Returns (kind, t, through_canopy, ix, iy, iz); kind is SKY when nothing is hit.
+
+    Three pyramids share one layout: ``mx`` bounds the ground and leaf tops, ``gx`` the ground
+    alone, ``cf`` flags nodes that may hold leaves. The ray jumps to where it sinks below a
+    node's ``mx`` bound and skips the node if it leaves first. Inside a small leafy node that
+    it crosses above the ground bound, only the leaf voxels are walked (3-D DDA, whose state
+    carries over from node to node); at a single cell the bilinear ground patch is also solved
+    exactly (quadratic in t), so no ground feature is ever stepped over. A voxel of edge e is
+    occupied iff hash(ix, iy, iz, seed) < 1 - exp(-G·LAD·e) and its centre lies between the
+    ground and the canopy top of the raster sample nearest to it.
     """
     x0, y0, res, e = prm[P_X0], prm[P_Y0], prm[P_RES], prm[P_VOX]
     nh, nw = height.shape
@@ -210,8 +215,10 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, canopy0, mx, mx_off, mx_h,
     span = max(abs(du), abs(dv)) * (t1 - t0)
     level = top if span > 2.0 ** top else min(top, int(math.log2(span + 1.0)) + 1)
     through = False
-    dda_t = -1.0  # t up to which the voxel walk below has run; -1 when it must restart
+    dda_t = -1.0  # t up to which the voxel walk has run; any other t restarts it
     dda_tv = 0.0  # entry parameter of the voxel the walk stopped at (not yet tested)
+    col_x = col_y = np.int64(-(1 << 62))  # voxel column whose raster sample is cached
+    col_p = col_g = col_top = np.float32(0.0)
     ix = iy = iz = sx = sy = sz = 0
     tvx = tvy = tvz = dvx = dvy = dvz = 0.0
     t = t0
@@ -234,78 +241,80 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, canopy0, mx, mx_off, mx_h,
         te = min(tx, ty, t1)
         if te <= t:
             te = min(t + 1e-9, t1)  # rounding guard: always move forward
-        bound = mx[mx_off[level] + ni * mx_w[level] + nj]
+        node = mx_off[level] + ni * mx_w[level] + nj
+        bound = mx[node]
         # parameter where the ray sinks to the node's bound (the ray is above it before)
         if dz < 0.0:
             tin = max(t, (bound - o[2]) * inv_dz)
         else:
             tin = t if o[2] + t * dz <= bound else BIG
         if tin < te:
-            if level > 0:
-                t = tin
-                level -= 1
-                continue
-            t = tin
-            h00, h01 = height[ci, cj], height[ci, cj + 1]
-            h10, h11 = height[ci + 1, cj], height[ci + 1, cj + 1]
-            gmax = max(max(h00, h01), max(h10, h11))
+            z_low = o[2] + (te if dz < 0.0 else tin) * dz
             tg = BIG
-            if o[2] + (te if dz < 0.0 else t) * dz <= gmax:
-                a0, b0 = pu + t * du - cj, pv + t * dv - ci
-                ha, hb, hk = h01 - h00, h10 - h00, h00 - h01 - h10 + h11
-                c0 = o[2] + t * dz - (h00 + ha * a0 + hb * b0 + hk * a0 * b0)
-                c1 = dz - (ha * du + hb * dv + hk * (a0 * dv + b0 * du))
-                c2 = -hk * du * dv
-                if c0 <= 0.0:
-                    tg = t
-                else:
-                    sg = _first_root(c0, c1, c2, te - t)
-                    if sg < BIG:
-                        tg = t + sg
-            if canopy0[ci, cj]:
+            if level > 0:
+                if not (level <= 4 and cf[node] and z_low > gx[node]):
+                    t = tin
+                    level -= 1
+                    continue
+                walk_end = te  # leaves only: the ground stays below the ray in this node
+            else:
+                if z_low <= gx[node]:
+                    h00, h01 = height[ci, cj], height[ci, cj + 1]
+                    h10, h11 = height[ci + 1, cj], height[ci + 1, cj + 1]
+                    a0, b0 = pu + tin * du - cj, pv + tin * dv - ci
+                    ha, hb, hk = h01 - h00, h10 - h00, h00 - h01 - h10 + h11
+                    c0 = o[2] + tin * dz - (h00 + ha * a0 + hb * b0 + hk * a0 * b0)
+                    if c0 <= 0.0:
+                        tg = tin
+                    else:
+                        c1 = dz - (ha * du + hb * dv + hk * (a0 * dv + b0 * du))
+                        sg = _first_root(c0, c1, -hk * du * dv, te - tin)
+                        if sg < BIG:
+                            tg = tin + sg
+                walk_end = min(te, tg) if cf[node] else -1.0
+            if walk_end >= tin:
                 through = True
-                tb = min(te, tg)
-                if dda_t != t:
-                    tm = t + 1e-9
+                if dda_t != tin:
+                    tm = tin + 1e-9
                     ix, sx, tvx, dvx = _dda_axis(o[0], d[0], e, tm)
                     iy, sy, tvy, dvy = _dda_axis(o[1], d[1], e, tm)
                     iz, sz, tvz, dvz = _dda_axis(o[2], d[2], e, tm)
-                    tv = t
+                    tv = tin
                 else:
                     tv = dda_tv
-                while tv < tb:
+                while tv < walk_end:
+                    if ix != col_x or iy != col_y:
+                        # the raster sample under this voxel column (nearest to its centre)
+                        col_x, col_y = ix, iy
+                        i = min(max(int(math.floor(((iy + 0.5) * e - y0) / res + 0.5)), 0), nh - 1)
+                        j = min(max(int(math.floor(((ix + 0.5) * e - x0) / res + 0.5)), 0), nw - 1)
+                        col_p, col_g, col_top = leafp[i, j], height[i, j], ctop[i, j]
                     zc = (iz + 0.5) * e
-                    i = min(max(int(round(((iy + 0.5) * e - y0) / res)), 0), nh - 1)
-                    j = min(max(int(round(((ix + 0.5) * e - x0) / res)), 0), nw - 1)
-                    p = leafp[i, j]
-                    if p > 0.0 and zc <= ctop[i, j] and zc >= height[i, j]:
-                        if hash_unit(ix, iy, iz, seed) < p:
-                            return LEAF, max(tv, t), through, ix, iy, iz
+                    if col_p > 0.0 and zc <= col_top and zc >= col_g:
+                        if hash_unit(ix, iy, iz, seed) < col_p:
+                            return LEAF, max(tv, tin), through, ix, iy, iz
                     if tvx <= tvy and tvx <= tvz:
                         tv, ix, tvx = tvx, ix + sx, tvx + dvx
                     elif tvy <= tvz:
                         tv, iy, tvy = tvy, iy + sy, tvy + dvy
                     else:
                         tv, iz, tvz = tvz, iz + sz, tvz + dvz
-                dda_t, dda_tv = tb, tv
+                dda_t, dda_tv = walk_end, tv
             if tg < BIG:
                 return GROUND, tg, through, 0, 0, 0
-            t = te
-            continue
-        # the ray passes over the node: skip it, and climb when the next node has another parent
+        # done with this node: climb when the next node has another parent
         if level < top:
             cj2 = _cell_index(pu + te * du, du, ncu) >> level
             ci2 = _cell_index(pv + te * dv, dv, ncv) >> level
             if (cj2 >> 1) != (nj >> 1) or (ci2 >> 1) != (ni >> 1):
                 level += 1
         t = te
-        dda_t = -1.0
     return SKY, BIG, through, 0, 0, 0
 
 
 # -- texture filtering -------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _bilinear3(tex, off, nh, nw, x, y):
     x = min(max(x, 0.0), nw - 1.0)
     y = min(max(y, 0.0), nh - 1.0)
@@ -320,13 +329,13 @@ def _bilinear3(tex, off, nh, nw, x, y):
     return r, g, bl
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def sample_footprint(tex, off, nh, nw, u, v, aux, auy, avx, avy, prm):
     """Mean radiance over a pixel footprint centred at grid point (u, v).
 
     The footprint is the parallelogram spanned by (aux, auy) and (avx, avy), in cells. The mip
-    level matches its minor axis; taps spread along the major axis (anisotropic filtering) up
-    to ``prm[P_ANISO]`` of them.
+    level matches its minor axis (``prm[P_LODBIAS]`` sets the kernel width); weighted taps spread
+    along the major axis (anisotropic filtering), at most ``prm[P_ANISO]`` of them.
     """
     p = aux * aux + avx * avx
     r = auy * auy + avy * avy
@@ -335,8 +344,15 @@ def sample_footprint(tex, off, nh, nw, u, v, aux, auy, avx, avy, prm):
     major = math.sqrt(mean + dev)
     minor = math.sqrt(max(mean - dev, 0.0))
     max_aniso = prm[P_ANISO]
-    minor = max(minor, major / max_aniso, 1e-6)
-    taps = min(int(max_aniso), max(1, int(math.ceil(major / minor - 1e-3))))
+    nlev = off.shape[0]
+    # Along the major axis the taps are weighted by a tent spanning two footprints (pixel box
+    # convolved with a box of the same size, the optics and demosaicing of a real camera: MTF
+    # sinc²), one (biased) texel apart so their kernels overlap: a pattern finer than the
+    # footprint then leaves no residual contrast that pixel sampling could fold into a beat.
+    lod = math.log2(max(minor, 1e-6)) + prm[P_LODBIAS]
+    lod = max(lod, math.log2(max(2.0 * major, 1e-6) / max_aniso), 0.0)
+    lod = min(lod, nlev - 1.0)
+    taps = min(int(max_aniso), max(1, int(math.ceil(2.0 * major / 2.0 ** lod - 0.5))))
     ax, ay = 1.0, 0.0
     if taps > 1:
         # eigenvector of [[p, q], [q, r]] for the larger eigenvalue: the footprint's long axis
@@ -345,33 +361,34 @@ def sample_footprint(tex, off, nh, nw, u, v, aux, auy, avx, avy, prm):
         en = math.sqrt(ex * ex + ey * ey)
         if en > 0.0:
             ax, ay = ex / en, ey / en
-    nlev = off.shape[0]
-    lod = min(max(math.log2(minor) + prm[P_LODBIAS], 0.0), nlev - 1.0)
     l0 = int(lod)
     l1 = min(l0 + 1, nlev - 1)
     f = lod - l0
     s0, s1 = 1.0 / float(1 << l0), 1.0 / float(1 << l1)
-    rr = gg = bb = 0.0
+    blend = l1 != l0 and f > 1e-3
+    rr = gg = bb = wsum = 0.0
     for k in range(taps):
-        off_k = ((k + 0.5) / taps - 0.5) * major
-        uk, vk = u + off_k * ax, v + off_k * ay
-        r0, g0, b0 = _bilinear3(tex, off[l0], nh[l0], nw[l0], (uk + 0.5) * s0 - 0.5,
-                                (vk + 0.5) * s0 - 0.5)
-        r1, g1, b1 = _bilinear3(tex, off[l1], nh[l1], nw[l1], (uk + 0.5) * s1 - 0.5,
-                                (vk + 0.5) * s1 - 0.5)
-        rr += r0 + f * (r1 - r0)
-        gg += g0 + f * (g1 - g0)
-        bb += b0 + f * (b1 - b0)
-    return rr / taps, gg / taps, bb / taps
+        x_k = ((k + 0.5) / taps - 0.5) * 2.0 * major
+        w_k = 1.0 - abs(x_k) / major if taps > 1 else 1.0
+        uk, vk = u + x_k * ax + 0.5, v + x_k * ay + 0.5
+        r0, g0, b0 = _bilinear3(tex, off[l0], nh[l0], nw[l0], uk * s0 - 0.5, vk * s0 - 0.5)
+        if blend:
+            r1, g1, b1 = _bilinear3(tex, off[l1], nh[l1], nw[l1], uk * s1 - 0.5, vk * s1 - 0.5)
+            r0, g0, b0 = r0 + f * (r1 - r0), g0 + f * (g1 - g0), b0 + f * (b1 - b0)
+        rr += w_k * r0
+        gg += w_k * g0
+        bb += w_k * b0
+        wsum += w_k
+    return rr / wsum, gg / wsum, bb / wsum
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def shade_leaf(d, ix, iy, iz, height, ctop, lad, canopy_alb, prm):
     """Radiance of a leaf voxel: hashed leaf normal facing the viewer, light dimmed with depth."""
     e, seed = prm[P_VOX], np.int64(prm[P_LSEED])
     nh, nw = height.shape
-    i = min(max(int(round(((iy + 0.5) * e - prm[P_Y0]) / prm[P_RES])), 0), nh - 1)
-    j = min(max(int(round(((ix + 0.5) * e - prm[P_X0]) / prm[P_RES])), 0), nw - 1)
+    i = min(max(int(math.floor(((iy + 0.5) * e - prm[P_Y0]) / prm[P_RES] + 0.5)), 0), nh - 1)
+    j = min(max(int(math.floor(((ix + 0.5) * e - prm[P_X0]) / prm[P_RES] + 0.5)), 0), nw - 1)
     h1 = hash_unit(ix, iy, iz, seed + 1)
     h2 = hash_unit(ix, iy, iz, seed + 2)
     h3 = hash_unit(ix, iy, iz, seed + 3)
@@ -390,8 +407,8 @@ def shade_leaf(d, ix, iy, iz, height, ctop, lad, canopy_alb, prm):
 
 # -- one ray, one image ------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
-def trace_ray(o, dun, d, eu, ev, height, ctop, leafp, canopy0, lad, canopy_alb, mx, mx_off, mx_h,
+@njit(cache=True)
+def trace_ray(o, dun, d, eu, ev, height, ctop, leafp, lad, canopy_alb, mx, gx, cf, mx_off, mx_h,
               mx_w, tex, tex_off, tex_h, tex_w, boxes, box_tex, prm):
     """Trace the ray ``o + s·dun`` of one pixel (or sub-pixel) and shade what it hits.
 
@@ -404,7 +421,7 @@ def trace_ray(o, dun, d, eu, ev, height, ctop, leafp, canopy0, lad, canopy_alb, 
     for k in range(3):
         d[k] = dun[k] / norm
     tb, b, axis, side = hit_boxes(o, d, boxes)
-    kind, t, through, ix, iy, iz = march_terrain(o, d, tb, height, ctop, leafp, canopy0, mx,
+    kind, t, through, ix, iy, iz = march_terrain(o, d, tb, height, ctop, leafp, mx, gx, cf,
                                                  mx_off, mx_h, mx_w, prm)
     if kind == SKY and tb < BIG:
         kind, t = BODY, tb
@@ -429,7 +446,7 @@ def trace_ray(o, dun, d, eu, ev, height, ctop, leafp, canopy0, lad, canopy_alb, 
 
 
 @njit(cache=True, parallel=True)
-def render_image(M, o, stride, seed, max_sub, height, ctop, leafp, canopy0, lad, canopy_alb, mx,
+def render_image(M, o, stride, seed, max_sub, height, ctop, leafp, lad, canopy_alb, mx, gx, cf,
                  mx_off, mx_h, mx_w, tex, tex_off, tex_h, tex_w, boxes, box_tex, prm,
                  out_rgb, out_t, out_kind, out_xyz):
     """Render every pixel of an image (the shape of ``out_t``) into the ``out_*`` arrays.
@@ -454,7 +471,7 @@ def render_image(M, o, stride, seed, max_sub, height, ctop, leafp, canopy0, lad,
             for k in range(3):
                 dun[k] = M[k, 0] * col + M[k, 1] * row + M[k, 2]
             kind, t, through, cr, cg, cb = trace_ray(
-                o, dun, d, eu, ev, height, ctop, leafp, canopy0, lad, canopy_alb, mx, mx_off, mx_h,
+                o, dun, d, eu, ev, height, ctop, leafp, lad, canopy_alb, mx, gx, cf, mx_off, mx_h,
                 mx_w, tex, tex_off, tex_h, tex_w, boxes, box_tex, prm)
             norm = math.sqrt(dun[0] * dun[0] + dun[1] * dun[1] + dun[2] * dun[2])
             out_kind[row, col] = kind
@@ -484,8 +501,8 @@ def render_image(M, o, stride, seed, max_sub, height, ctop, leafp, canopy0, lad,
                         for k in range(3):
                             dun[k] = M[k, 0] * su + M[k, 1] * sv + M[k, 2]
                         _, _, _, sr, sg, sb = trace_ray(
-                            o, dun, d, sub_u, sub_v, height, ctop, leafp, canopy0, lad, canopy_alb,
-                            mx, mx_off, mx_h, mx_w, tex, tex_off, tex_h, tex_w, boxes, box_tex,
+                            o, dun, d, sub_u, sub_v, height, ctop, leafp, lad, canopy_alb,
+                            mx, gx, cf, mx_off, mx_h, mx_w, tex, tex_off, tex_h, tex_w, boxes, box_tex,
                             prm)
                         cr += sr
                         cg += sg

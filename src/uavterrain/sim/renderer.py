@@ -201,8 +201,12 @@ class RenderWorld:
     leaf_probability: np.ndarray
     leaf_area_density: np.ndarray
     canopy_albedo: np.ndarray
-    canopy_cells: np.ndarray
-    max_pyramid: tuple[np.ndarray, ...]
+    #: flat max pyramids over raster cells (see ``raymarch``): ground + leaf tops, ground alone,
+    #: "may hold leaves" flags; then the shared level offsets and sizes
+    top_levels: np.ndarray
+    ground_levels: np.ndarray
+    leafy_levels: np.ndarray
+    level_layout: tuple[np.ndarray, np.ndarray, np.ndarray]
     radiance_pyramid: tuple[np.ndarray, ...]
     z_range_m: tuple[float, float]
 
@@ -221,13 +225,18 @@ def prepare_world(world: World, lighting: Lighting = Lighting()) -> RenderWorld:
     # a voxel over a cell may take its canopy from a sample up to ~0.7 e + res / 2 away
     r = int(math.ceil((0.71 * e + 0.5 * res) / res))
     foot = np.ones((2 * r + 1, 2 * r + 1), bool)
-    canopy_cells = ndimage.binary_dilation(_cell_max(leafy.astype(np.uint8)) > 0, foot)
+    leafy_cells = ndimage.binary_dilation(_cell_max(leafy.astype(np.uint8)) > 0, foot)
     leaf_top = np.where(leafy, ctop + 0.5 * e, -np.inf).astype(np.float32)
-    top0 = np.maximum(_cell_max(h), ndimage.maximum_filter(_cell_max(leaf_top), footprint=foot))
+    ground0 = _cell_max(h)
+    top0 = np.maximum(ground0, ndimage.maximum_filter(_cell_max(leaf_top), footprint=foot))
+    top_levels, off, nh, nw = _max_pyramid(top0)
+    ground_levels = _max_pyramid(ground0)[0]
+    leafy_levels = (_max_pyramid(leafy_cells.astype(np.float32))[0] > 0).astype(np.uint8)
     return RenderWorld(
         world=world, lighting=lighting, height=h, canopy_top=ctop, leaf_probability=leafp,
         leaf_area_density=lad, canopy_albedo=np.ascontiguousarray(world.canopy_albedo, np.float32),
-        canopy_cells=np.ascontiguousarray(canopy_cells, np.uint8), max_pyramid=_max_pyramid(top0),
+        top_levels=top_levels, ground_levels=ground_levels, leafy_levels=leafy_levels,
+        level_layout=(off, nh, nw),
         radiance_pyramid=_filter_pyramid(_ground_radiance(world, lighting)),
         z_range_m=(float(h.min()), float(top0.max())))
 
@@ -268,7 +277,7 @@ def _coprime_stride(n: int) -> int:
 
 def render_hits(world: World | RenderWorld, camera: PinholeCamera, T_world_cam: np.ndarray,
                 scene: Scene = Scene(), seed: int = 0, *, max_subsamples: int = 3,
-                lod_bias: float = -0.5, max_anisotropy: int = 16) -> Hits:
+                lod_bias: float = -0.65, max_anisotropy: int = 16) -> Hits:
     """Trace one image: per-pixel hit distance, kind and point of the centre ray, and radiance.
 
     ``T_world_cam`` (4, 4) is the optical frame's pose in ENU. ``seed`` drives the sub-pixel
@@ -299,8 +308,9 @@ def render_hits(world: World | RenderWorld, camera: PinholeCamera, T_world_cam: 
     out_kind = np.empty(shape, np.uint8)
     out_xyz = np.empty(shape + (3,), np.float32)
     rm.render_image(M, o, _coprime_stride(camera.height), int(seed), int(max_subsamples),
-                    rw.height, rw.canopy_top, rw.leaf_probability, rw.canopy_cells,
-                    rw.leaf_area_density, rw.canopy_albedo, *rw.max_pyramid, *rw.radiance_pyramid,
+                    rw.height, rw.canopy_top, rw.leaf_probability, rw.leaf_area_density,
+                    rw.canopy_albedo, rw.top_levels, rw.ground_levels, rw.leafy_levels,
+                    *rw.level_layout, *rw.radiance_pyramid,
                     boxes, box_tex, prm, out_rgb, out_t, out_kind, out_xyz)
     return Hits(out_t, out_kind, out_xyz, out_rgb)
 

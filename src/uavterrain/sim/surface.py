@@ -32,7 +32,8 @@ def roughness_layer(shape: tuple[int, int], resolution_m: float, gd_n0_m3: np.nd
     """(H, W) float32 ISO 8608 roughness (m) whose class varies per cell.
 
     ``gd_n0_m3`` is the per-cell Gd(n0) (m³); where ``compliant`` (moss, litter) the field is
-    low-passed so that wavelengths below ``lowpass_m`` are half-power attenuated. One unit field
+    low-passed so that, along any transect, the PSD is halved at n = 1/``lowpass_m`` and falls
+    steeply above. One unit field
     is scaled by √Gd; the scale map is blurred over 5 cm so class borders leave no steps.
     """
     unit = synthesize_iso8608(shape, resolution_m, 1.0, rng,
@@ -40,8 +41,10 @@ def roughness_layer(shape: tuple[int, int], resolution_m: float, gd_n0_m3: np.nd
     amplitude = np.sqrt(np.asarray(gd_n0_m3, dtype=np.float32))
     if not compliant.any() or lowpass_m <= 0:
         return blur_m(amplitude, 0.05, resolution_m) * unit
-    # Gaussian of sigma s halves the power at n = sqrt(ln 2)/(2 pi s): s = 0.1325 x wavelength
-    soft = blur_m(unit, 0.1325 * lowpass_m, resolution_m)
+    # a 2-D Gaussian of sigma s also filters the transverse wavenumbers a transect integrates
+    # over: along a line it halves the ISO power at n = 1/lowpass when s = 0.0998 x lowpass
+    # (a 1-D filter would need 0.1325 x); the robot feels the field along lines
+    soft = blur_m(unit, 0.0998 * lowpass_m, resolution_m)
     amp_soft = blur_m(np.where(compliant, amplitude, 0.0).astype(np.float32), 0.05, resolution_m)
     amp_hard = blur_m(np.where(compliant, 0.0, amplitude).astype(np.float32), 0.05, resolution_m)
     return amp_hard * unit + amp_soft * soft
@@ -49,7 +52,7 @@ def roughness_layer(shape: tuple[int, int], resolution_m: float, gd_n0_m3: np.nd
 
 def hidden_factors(shape: tuple[int, int], resolution_m: float, rng: np.random.Generator,
                    scale_m: float = 2.5) -> tuple[np.ndarray, np.ndarray]:
-    """Hidden ``(crr_factor, damping_scale)``, each (H, W) float32 in [0.7, 1.3], smooth over ~``scale_m``."""
+    """Hidden ``(crr_factor, damping_scale)``: (H, W) float32 in [0.7, 1.3], ~``scale_m`` blobs."""
     wet, damp = correlated_uniforms(shape, resolution_m, scale_m, HIDDEN_CORRELATION, rng)
     return 1.0 + HIDDEN_SPAN * (2.0 * wet - 1.0), 1.0 + HIDDEN_SPAN * (2.0 * damp - 1.0)
 
@@ -63,11 +66,14 @@ def crr_layer(material: np.ndarray, variant: np.ndarray, hidden: np.ndarray) -> 
 
 def paint_ground(material: np.ndarray, variant: np.ndarray, resolution_m: float,
                  rng: np.random.Generator) -> np.ndarray:
-    """(H, W, 3) float32 linear-RGB ground albedo: material colour, texture and flecks, no shading."""
+    """(H, W, 3) float32 linear-RGB ground albedo: colour, texture and flecks, no shading."""
     shape = material.shape
-    luminance = lookup(material_table("coarse"), material) * smooth_noise(shape, resolution_m, 2.0, rng)
-    luminance += lookup(material_table("mid"), material) * smooth_noise(shape, resolution_m, 0.2, rng)
-    luminance += lookup(material_table("grain"), material) * rng.standard_normal(shape, dtype=np.float32)
+    def contrast(name: str) -> np.ndarray:
+        return lookup(material_table(name), material)
+
+    luminance = contrast("coarse") * smooth_noise(shape, resolution_m, 2.0, rng)
+    luminance += contrast("mid") * smooth_noise(shape, resolution_m, 0.2, rng)
+    luminance += contrast("grain") * rng.standard_normal(shape, dtype=np.float32)
     luminance += 1.0
     # flecks (pebbles, leaves) cover each material's fleck fraction of its area
     level = special.ndtri(1.0 - np.clip(material_table("fleck_fraction"), 1e-6, 1 - 1e-6))

@@ -17,18 +17,19 @@ import pandas as pd
 from uavterrain.sim.campus import build_campus_world
 from uavterrain.sim.config import FOREST_SITES, WorldConfig
 from uavterrain.sim.materials import MATERIAL_INDEX, MATERIALS
-from uavterrain.sim.objects import (OBJECT_COLUMNS, Raster, draw_holes, draw_logs, draw_rocks,
-                                    draw_ruts, carve_ruts, stamp_holes, stamp_ridges, stamp_rocks)
+from uavterrain.sim.objects import (OBJECT_COLUMNS, Raster, carve_ruts, draw_holes, draw_logs,
+                                    draw_rocks, draw_ruts, stamp_holes, stamp_ridges, stamp_rocks)
 from uavterrain.sim.random_fields import partition_regions, smooth_noise, smooth_uniform
 from uavterrain.sim.roughness import N0_CYCLE_PER_M, transect_psd
 from uavterrain.sim.surface import (crr_layer, hidden_factors, paint_ground, roughness_layer,
                                     topography_m)
 from uavterrain.sim.trails import draw_roots, draw_trails, trail_distance_m
-from uavterrain.sim.vegetation import SHRUB, TALL_GRASS, CanopyKind, clumping_index, grow_canopy
+from uavterrain.sim.vegetation import (SHRUB, TALL_GRASS, CanopyKind, block_clumping_index,
+                                       grow_canopy)
 from uavterrain.sim.world import World
 
-__all__ = ["SITE_RECIPES", "TerrainError", "build_campus_world", "build_site_world",
-           "site_summary", "topography_m"]
+__all__ = ["SITE_RECIPES", "Region", "SiteRecipe", "TerrainError", "build_campus_world",
+           "build_site_world", "site_summary", "topography_m"]
 
 
 class TerrainError(ValueError):
@@ -37,6 +38,8 @@ class TerrainError(ValueError):
 
 @dataclass(frozen=True)
 class Region:
+    """One material region of a site and the ISO 8608 class of its ground."""
+
     material: str
     fraction: float            # of the site's area (of the non-trail area on the trails site)
     gd_n0_m3: float            # ISO 8608 Gd(n0) of its ground, m^3
@@ -46,6 +49,8 @@ class Region:
 
 @dataclass(frozen=True)
 class SiteRecipe:
+    """What a forest site is made of: its regions, objects and vegetation."""
+
     regions: tuple[Region, ...]
     rock_rate_per_m2: tuple[float, float] = (0.0, 0.0)   # visible rocks, rate drawn in range
     rock_median_height_m: float = 0.08
@@ -68,10 +73,11 @@ SITE_RECIPES: dict[str, SiteRecipe] = {
     "trails": SiteRecipe(
         (Region("packed_trail", 0.0, 512e-6), Region("forest_floor", 0.8, 768e-6, True),
          Region("moss", 0.2, 2048e-6, True, scale_m=3.0)),
-        rock_rate_per_m2=(0.02, 0.04), rock_median_height_m=0.06, hole_rate_per_m2=0.02,
+        rock_rate_per_m2=(0.01, 0.02), rock_median_height_m=0.05, hole_rate_per_m2=0.01,
         trail_coverage=0.5, root_rate_per_m=(0.2, 1.0)),
     "mossy": SiteRecipe(
-        (Region("moss", 0.75, 2048e-6, True, scale_m=5.0), Region("forest_floor", 0.2, 1536e-6, True),
+        (Region("moss", 0.75, 2048e-6, True, scale_m=5.0),
+         Region("forest_floor", 0.2, 2048e-6, True),
          Region("bare_soil", 0.05, 512e-6, scale_m=2.0)),
         rock_rate_per_m2=(0.01, 0.03), rock_median_height_m=0.06, log_rate_per_m2=0.006,
         hidden_stone_rate_per_m2=(0.3, 0.8)),
@@ -115,6 +121,57 @@ def _regions(recipe: SiteRecipe, raster: Raster, rng: np.random.Generator,
     return lut[labels], trails, lines
 
 
+def _stamp_objects(recipe: SiteRecipe, raster: Raster, material: np.ndarray, compliant: np.ndarray,
+                   canopy_mask: np.ndarray, trails: pd.DataFrame, lines: list[np.ndarray],
+                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
+    """Draw the recipe's objects: ``(relief_m, hidden_relief_m, objects)``.
+
+    Rock and wood footprints overwrite ``material`` in place (a rock shows as rock).
+    """
+    shape = raster.shape
+    relief = np.zeros(shape, np.float32)
+    hidden = np.zeros(shape, np.float32)
+    parts = [trails]
+    rocks = draw_rocks(raster, rng.uniform(*recipe.rock_rate_per_m2), rng,
+                       median_height_m=recipe.rock_median_height_m)
+    if len(rocks):
+        rocks["under"] = np.where(canopy_mask[raster.cell_of(rocks.x, rocks.y)], "canopy", "none")
+    rock_cover = np.zeros(shape, bool)
+    stamp_rocks(relief, raster, rocks, rock_cover)
+    parts.append(rocks)
+    wood_cover = np.zeros(shape, bool)
+    if recipe.trail_coverage > 0:
+        roots = draw_roots(raster, trails, lines, rng.uniform(*recipe.root_rate_per_m), rng)
+        stamp_ridges(relief, raster, roots, wood_cover)
+        parts.append(roots)
+    if recipe.log_rate_per_m2 > 0:
+        logs = draw_logs(raster, recipe.log_rate_per_m2, rng,
+                         within=material != MATERIAL_INDEX["packed_trail"])
+        stamp_ridges(relief, raster, logs, wood_cover)
+        parts.append(logs)
+    if recipe.hidden_stone_rate_per_m2[1] > 0:
+        stones = draw_rocks(raster, rng.uniform(*recipe.hidden_stone_rate_per_m2), rng,
+                            median_height_m=0.06, height_range_m=(0.02, 0.15),
+                            width_range_m=(0.10, 0.40), within=compliant, kind="stone",
+                            layer="hidden_relief_m", under="moss")
+        stamp_rocks(hidden, raster, stones)
+        parts.append(stones)
+    dips = np.zeros(shape, np.float32)
+    if recipe.hole_rate_per_m2 > 0:
+        holes = draw_holes(raster, recipe.hole_rate_per_m2, rng)
+        stamp_holes(dips, raster, holes)
+        parts.append(holes)
+    if recipe.rut_pairs:
+        ruts = draw_ruts(raster, recipe.rut_pairs, rng)
+        carve_ruts(dips, raster, ruts, rng)
+        parts.append(ruts)
+    material[rock_cover] = MATERIAL_INDEX["rock"]
+    material[wood_cover] = MATERIAL_INDEX["wood"]
+    objects = pd.concat([p for p in parts if len(p)] or [pd.DataFrame(columns=OBJECT_COLUMNS)],
+                        ignore_index=True)
+    return relief + dips, hidden, objects
+
+
 def build_site_world(site: str, config: WorldConfig, rng: np.random.Generator) -> World:
     """Synthesise the world of forest ``site`` (one of ``FOREST_SITES``).
 
@@ -137,89 +194,66 @@ def build_site_world(site: str, config: WorldConfig, rng: np.random.Generator) -
     lowpass = rng.uniform(*recipe.lowpass_m)
     height = topography_m(raster, rng) + roughness_layer(shape, res, gd[material], soft[material],
                                                          lowpass, rng)
-    relief = np.zeros(shape, np.float32)
-    hidden = np.zeros(shape, np.float32)
-    parts = [trails]
     # vegetation grows over rocks and roots: its regions are fixed before objects take cells
     canopy_regions = [(kind, material == MATERIAL_INDEX[m]) for m, kind in recipe.canopy.items()]
-    canopy_mask = np.logical_or.reduce([m for _, m in canopy_regions]) if canopy_regions \
-        else np.zeros(shape, bool)
-
-    rocks = draw_rocks(raster, rng.uniform(*recipe.rock_rate_per_m2), rng,
-                       median_height_m=recipe.rock_median_height_m)
-    if len(rocks):
-        rocks["under"] = np.where(canopy_mask[raster.cell_of(rocks.x, rocks.y)], "canopy", "none")
-    rock_cover = np.zeros(shape, bool)
-    stamp_rocks(relief, raster, rocks, rock_cover)
-    parts.append(rocks)
-    wood_cover = np.zeros(shape, bool)
-    if recipe.trail_coverage > 0:
-        roots = draw_roots(raster, trails, lines, rng.uniform(*recipe.root_rate_per_m), rng)
-        stamp_ridges(relief, raster, roots, wood_cover)
-        parts.append(roots)
-    if recipe.log_rate_per_m2 > 0:
-        off_trail = material != MATERIAL_INDEX["packed_trail"]
-        logs = draw_logs(raster, recipe.log_rate_per_m2, rng, within=off_trail)
-        stamp_ridges(relief, raster, logs, wood_cover)
-        parts.append(logs)
-    if recipe.hidden_stone_rate_per_m2[1] > 0:
-        stones = draw_rocks(raster, rng.uniform(*recipe.hidden_stone_rate_per_m2), rng,
-                            median_height_m=0.06, height_range_m=(0.02, 0.15),
-                            width_range_m=(0.10, 0.40), within=soft[material], kind="stone",
-                            layer="hidden_relief_m", under="moss")
-        stamp_rocks(hidden, raster, stones)
-        parts.append(stones)
-    dips = np.zeros(shape, np.float32)
-    if recipe.hole_rate_per_m2 > 0:
-        holes = draw_holes(raster, recipe.hole_rate_per_m2, rng)
-        stamp_holes(dips, raster, holes)
-        parts.append(holes)
-    if recipe.rut_pairs:
-        ruts = draw_ruts(raster, recipe.rut_pairs, rng)
-        carve_ruts(dips, raster, ruts, rng)
-        parts.append(ruts)
-    height += relief + dips
-    material[rock_cover] = MATERIAL_INDEX["rock"]
-    material[wood_cover] = MATERIAL_INDEX["wood"]
-
+    canopy_mask = np.zeros(shape, bool)
+    for _, mask in canopy_regions:
+        canopy_mask |= mask
+    relief, hidden, objects = _stamp_objects(recipe, raster, material, soft[material],
+                                             canopy_mask, trails, lines, rng)
+    height += relief
     canopy_height, lad, canopy_albedo = grow_canopy(shape, res, canopy_regions, rng)
     variant = smooth_uniform(shape, res, 1.5, rng)
     crr_factor, damping = hidden_factors(shape, res, rng)
-    objects = pd.concat([p for p in parts if len(p)] or [pd.DataFrame(columns=OBJECT_COLUMNS)],
-                        ignore_index=True)
     return World(site=site, resolution_m=res, origin_xy_m=raster.origin_xy_m,
                  height_m=height.astype(np.float32), hidden_relief_m=hidden, material=material,
-                 crr=crr_layer(material, variant, crr_factor), damping_scale=damping.astype(np.float32),
+                 crr=crr_layer(material, variant, crr_factor),
+                 damping_scale=damping.astype(np.float32),
                  canopy_height_m=canopy_height, leaf_area_density=lad,
                  albedo=paint_ground(material, variant, res, rng), canopy_albedo=canopy_albedo,
                  objects=objects, seed=seed)
 
 
 def site_summary(world: World) -> dict:
-    """Printable numbers of a world: area fraction per material, mean Crr, LAI, objects, roughness.
+    """Printable numbers of a world: area per material, Crr, LAI, objects, roughness.
 
-    ``roughness_gd_n0_m3`` is the ISO 8608 level fitted to east–west transects of ``height_m``
-    between 0.5 and 5 cycle/m (topography has no power there), i.e. Gd(n0) = mean Gd(n)·(n/n0)².
+    ``roughness_gd_n0_m3`` is the ISO 8608 level Gd(n0) = mean Gd(n)·(n/n0)² (m³) fitted to
+    east–west transects of ``height_m`` (objects included) over 0.5–2 cycle/m, the band a 0.3 m
+    wheel follows at walking pace; topography has no power there. ``clumping_index`` is the
+    median nadir Ω of 1 m blocks of canopy (G = 0.5).
     """
-    counts = np.bincount(world.material.ravel(), minlength=len(MATERIALS)) / world.material.size
+    cells = np.bincount(world.material.ravel(), minlength=len(MATERIALS))
+    counts = cells / world.material.size
+    present = np.flatnonzero(cells)
+    crr_sum = np.bincount(world.material.ravel(), weights=world.crr.ravel(),
+                          minlength=len(MATERIALS))
     lai = world.leaf_area_index()
     vegetated = world.canopy_height_m > 0
     x_min, x_max, y_min, y_max = world.extent_m
     area = (x_max - x_min) * (y_max - y_min)
     kinds = world.objects["kind"].value_counts().to_dict() if len(world.objects) else {}
     nperseg = min(world.shape[1], int(round(8.0 / world.resolution_m)))
-    n, psd = transect_psd(world.height_m[::16], world.resolution_m, axis=1, nperseg=nperseg)
-    band = (n >= 0.5) & (n <= 5.0)
-    summary = {
-        "site": world.site, "size_m": (x_max - x_min, y_max - y_min), "shape": world.shape,
-        "material_fraction": {MATERIALS[i].name: round(float(f), 4) for i, f in enumerate(counts) if f > 0},
+    n, psd = transect_psd(world.height_m[::8], world.resolution_m, axis=1, nperseg=nperseg)
+    band = (n >= 0.5) & (n <= 2.0)
+    trail_length = float(world.objects.loc[world.objects.kind == "trail", "length_m"].sum()) \
+        if kinds.get("trail") else 0.0
+    block = max(1, int(round(1.0 / world.resolution_m)))
+    return {
+        "site": world.site,
+        "size_m": (round(x_max - x_min, 3), round(y_max - y_min, 3)),
+        "shape": world.shape,
+        "material_fraction": {MATERIALS[i].name: round(float(counts[i]), 4) for i in present},
         "mean_crr": float(world.crr.mean()),
+        "mean_crr_by_material": {MATERIALS[i].name: round(float(crr_sum[i] / cells[i]), 4)
+                                 for i in present},
+        "vegetated_fraction": float(vegetated.mean()),
         "mean_lai": float(lai.mean()),
         "mean_lai_vegetated": float(lai[vegetated].mean()) if vegetated.any() else 0.0,
-        "vegetated_fraction": float(vegetated.mean()),
-        "clumping_index_nadir": clumping_index(lai[vegetated]) if vegetated.any() else float("nan"),
+        "clumping_index": (block_clumping_index(lai, vegetated, block) if vegetated.any()
+                           else float("nan")),
         "object_counts": {str(k): int(v) for k, v in kinds.items()},
         "rocks_per_m2": kinds.get("rock", 0) / area,
+        "hidden_stones_per_m2": kinds.get("stone", 0) / area,
+        "roots_per_m_of_trail": kinds.get("root", 0) / trail_length if trail_length else 0.0,
         "roughness_gd_n0_m3": float(np.mean(psd[band] * (n[band] / N0_CYCLE_PER_M) ** 2)),
     }
-    return summary

@@ -113,4 +113,6 @@ def draw_roots(raster: Raster, trails: pd.DataFrame, lines: list[np.ndarray],
                              yaw)
         roots["bend_m"] = length * rng.uniform(-0.12, 0.12, n)
         parts.append(roots)
-    return pd.concat(parts, ignore_index=True) if parts else object_frame("root", [], [], [], [], [], [])
+    if not parts:
+        return object_frame("root", [], [], [], [], [], [])
+    return pd.concat(parts, ignore_index=True)

@@ -35,7 +35,8 @@ class CanopyKind:
     rgb_b: tuple[float, float, float]
 
 
-TALL_GRASS = CanopyKind("tall_grass", (0.5, 1.5), (2.0, 5.0), 0.55, 0.2, 3.0, 0.4,
+# the stand LAI drifts over 2.2-4.8 so that, with the clumps, 1 m boxes stay within SIM.md's 2-5
+TALL_GRASS = CanopyKind("tall_grass", (0.5, 1.5), (2.2, 4.8), 0.55, 0.2, 3.0, 0.4,
                         (0.05, 0.11, 0.03), (0.11, 0.13, 0.045))
 SHRUB = CanopyKind("shrub", (0.3, 1.0), (2.0, 4.0), 0.6, 0.3, 1.2, 0.6,
                    (0.035, 0.075, 0.025), (0.055, 0.09, 0.035))

@@ -134,13 +134,25 @@ class World:
         """(H, W) leaf-area index, m^2 of leaves per m^2 of ground."""
         return self.leaf_area_density * self.canopy_height_m
 
+    def downsampled(self, step: int) -> "World":
+        """Every ``step``-th cell of every layer (same origin, ``step``× the cell size)."""
+        if step < 1:
+            raise WorldError(f"downsampling step must be >= 1, got {step}")
+        if step == 1:
+            return self
+        layers = {name: np.ascontiguousarray(getattr(self, name)[::step, ::step]) for name in LAYERS}
+        return World(site=self.site, resolution_m=self.resolution_m * step,
+                     origin_xy_m=self.origin_xy_m, objects=self.objects, seed=self.seed,
+                     leaf_voxel_m=self.leaf_voxel_m, **layers)
+
     # -- persistence (sim truth) -------------------------------------------------------------
 
     def save(self, folder: Path) -> None:
         """Write the layers (``layers.npz``), objects (``objects.parquet``) and ``world.json``."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(folder / "layers.npz", **{name: getattr(self, name) for name in LAYERS})
+        # uncompressed: noise-like float rasters barely compress, and zlib costs ~10 s per site
+        np.savez(folder / "layers.npz", **{name: getattr(self, name) for name in LAYERS})
         self.objects.to_parquet(folder / "objects.parquet", index=False)
         meta = {"site": self.site, "resolution_m": self.resolution_m,
                 "origin_xy_m": list(self.origin_xy_m), "seed": self.seed,
