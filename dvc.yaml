@@ -22,6 +22,10 @@ stages:
       - figures/sim_sites.pdf
       - figures/sim_signals.png
       - figures/sim_signals.pdf
+      - figures/fig1_views.png
+      - figures/fig1_views.pdf
+      - figures/sim_visibility.png
+      - figures/sim_visibility.pdf
 
   ingest:
     cmd: python -m uavterrain.notebooks ingest

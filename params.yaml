@@ -6,17 +6,17 @@ sim:
   scale: 4                      # image resolutions and patch pixels divided by this
   sites: [quarry, trails, mossy, gravel, vegetation]
   world:
-    size_m: 36.0                # each forest site is a square this wide
+    size_m: 44.0                # each forest site is a square this wide
     resolution_m: 0.015         # raster cell; finer than the drone GSD at scale 4 (14.6 mm)
   drive:
     speed_mps: 1.5              # commanded speed (paper Sec. III-A)
     straight_s: 90.0            # straight driving per site
-    idle_start_s: 6.0           # at rest before moving, while the drone already records
+    idle_start_s: 4.0           # at rest before moving, while the drone already records
     idle_end_s: 2.0
-    turn_rate_radps: 0.6        # skid-steer spot turns between runs
-    accel_mps2: 0.6
+    turn_rate_radps: 0.8        # skid-steer spot turns between runs
+    accel_mps2: 1.0
     corrections_per_min: 1.5    # supervisor course corrections on straight runs
-    margin_m: 3.0               # runs stay this far inside the site's edge
+    margin_m: 7.5               # runs stay this far inside the edge: the drone's half footprint
   site_origin:                  # WGS84 origin of the first site (Montmorency research forest)
     latitude_deg: 47.3216
     longitude_deg: -71.1473
@@ -26,6 +26,13 @@ sim:
   campus:
     size_m: [90.0, 60.0]        # east x north
     resolution_m: 0.03
+  ground_camera:                # ZED X left; the paper's 5 Hz (profile paper) costs 5x the frames
+    rate_hz: 1.0
+    jpeg_quality: 90
+  drone:                        # Mavic 3E nadir video; the paper's 30 fps in profile paper
+    fps: 0.5                    # each POI is still seen in 2-4 frames; sync aligns tracks, not frames
+    altitude_m: 10.0
+    clock_offset_max_s: 3.0     # the drone clock's offset to the robot clock, drawn in +-this
 
 ingest:
   min_speed_mps: 0.2            # a session whose wheel speed never exceeds this has no motion: error

@@ -33,7 +33,9 @@ import pandas as pd
 from uavterrain import paths
 from uavterrain.plotting import save_figure, use_style
 from uavterrain.sim.campaign import record_campaign, summarise
-from uavterrain.sim.plots import plot_signals, plot_sites
+from uavterrain.sim.capture import GroundCameraMount
+from uavterrain.sim.occlusion import measure_site_visibility
+from uavterrain.sim.plots import plot_signals, plot_sites, plot_two_views, plot_visibility
 from uavterrain.sim.terrain import site_summary
 
 use_style()
@@ -70,6 +72,33 @@ save_figure(fig, "sim_sites")
 # %%
 fig = plot_signals(records)
 save_figure(fig, "sim_signals")
+
+# %% [markdown]
+# ## Fig. 1: the same scene from the drone and from the ground
+# One moment of a straight run, as the recordings hold it: the drone's video frame (nadir, about
+# 10 m up, the robot's ArUco marker on its roof) and the ground camera's JPEG from the bag at the
+# nearest stamp. Both come out of the same renderer; only pose, intrinsics, resolution and rate
+# differ.
+
+# %%
+views = [r for r in records if r.site == "vegetation"] + [r for r in records if r.site != "vegetation"][:1]
+fig = plot_two_views(paths.raw_dir(), views)
+save_figure(fig, "fig1_views")
+
+# %% [markdown]
+# ## What each camera can see through the vegetation
+# Every pixel traced with and without the canopy: the fraction whose ground point is really seen,
+# by horizontal distance from the ground camera, and for the whole nadir frame of the drone —
+# next to the Beer–Lambert gap probability exp(−G·LAD·L) for the path length L inside the canopy
+# (G = 0.5). This geometry, not any per-camera noise, is what can give the aerial view its edge.
+
+# %%
+vegetated = [r for r in records if r.site == "vegetation"] or records[:1]
+curve, nadir = measure_site_visibility(vegetated[0].world, vegetated[0].proprioception.truth,
+                                       vegetated[0].flight, GroundCameraMount(), sim["scale"])
+fig = plot_visibility(curve, nadir)
+save_figure(fig, "sim_visibility")
+curve.assign(nadir_visible=nadir["visible_fraction"], nadir_beer_lambert=nadir["beer_lambert"]).round(4)
 
 # %%
 print("sessions written:", sorted(p.name for p in paths.raw_dir().iterdir() if p.is_dir()))

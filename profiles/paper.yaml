@@ -7,3 +7,7 @@ sim:
     resolution_m: 0.008         # with procedural detail below the raster scale
   drive:
     straight_s: 540.0           # 5 sites x 9 min = 45 min of driving
+  ground_camera:
+    rate_hz: 5.0
+  drone:
+    fps: 30.0

@@ -9,6 +9,7 @@ sim:
     straight_s: 12.0
     idle_start_s: 2.0
     idle_end_s: 1.0
+    margin_m: 3.0
   campus:
     size_m: [30.0, 20.0]
     resolution_m: 0.06

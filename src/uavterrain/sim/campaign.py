@@ -17,12 +17,15 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from uavterrain.geodesy import enu_offset_origin
+from uavterrain.sim.capture import (GroundCameraMount, add_ground_camera, prepare_session_world,
+                                    record_drone_video)
 from uavterrain.sim.config import FOREST_SITES, TERRAIN_OF_SITE, SimConfig
 from uavterrain.sim.proprioception import simulate_proprioception
 from uavterrain.sim.records import Proprioception
 from uavterrain.sim.recorder import write_session
 from uavterrain.sim.terrain import build_campus_world, build_site_world, site_summary
-from uavterrain.sim.truth import write_site_truth, write_truth_readme
+from uavterrain.sim.flight import DroneConfig, DroneTrajectory
+from uavterrain.sim.truth import add_truth_items, write_site_truth, write_truth_readme
 from uavterrain.sim.world import World
 
 ROBOT = "Clearpath Warthog (simulated)"
@@ -42,10 +45,11 @@ class SessionRecord:
     site: str
     world: World
     proprioception: Proprioception
+    flight: DroneTrajectory | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
-def site_streams(seed: int, site: str, count: int = 2) -> list[np.random.Generator]:
+def site_streams(seed: int, site: str, count: int = 3) -> list[np.random.Generator]:
     """Independent random generators for one site, derived from the campaign seed and the site."""
     key = FOREST_SITES.index(site) if site in FOREST_SITES else len(FOREST_SITES)
     children = np.random.SeedSequence([seed, key]).spawn(count)
@@ -57,9 +61,14 @@ def session_name(site: str) -> str:
 
 
 def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
-                truth_dir: Path) -> SessionRecord:
-    """Synthesise one site's world, drive it, and write its session and its truth."""
-    world_rng, drive_rng = site_streams(config.seed, site)
+                truth_dir: Path, mount: GroundCameraMount = GroundCameraMount()) -> SessionRecord:
+    """Synthesise one site's world, drive it, film it from the robot and the drone, write it all.
+
+    The session folder (``session.yaml``, ``bag/`` with the camera topics, ``drone/``) appears
+    only once complete; its sim truth (world, motion, flight, clock offset, extrinsics) beside it.
+    """
+    world_rng, drive_rng, camera_rng = site_streams(config.seed, site)
+    cams = config.cameras
     timings: dict[str, float] = {}
     start = time.perf_counter()
     world = build_site_world(site, config.world, world_rng)
@@ -77,15 +86,50 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
                  f"{config.drive.speed_mps} m/s with supervisor corrections",
     }
     start = time.perf_counter()
-    write_session(raw_dir / session, meta, proprio, origin, overwrite=True)
+    rw = prepare_session_world(world)
+    ground_rng, drone_rng, clock_rng = camera_rng.spawn(3)
+    frames: list[int] = []
+
+    def film_ground(recorder) -> None:
+        frames.append(add_ground_camera(recorder, rw, proprio.truth, config.scale,
+                                        cams.ground_rate_hz, cams.jpeg_quality, ground_rng, mount))
+
+    write_session(raw_dir / session, meta, proprio, origin, writers=[film_ground], overwrite=True)
+    timings["ground_camera"] = time.perf_counter() - start
+    start = time.perf_counter()
+    offset = float(clock_rng.uniform(-1.0, 1.0) * cams.drone_clock_offset_max_s)
+    drone = DroneConfig(altitude_m=cams.drone_altitude_m)
+    first_frame_robot_s = proprio.truth.t[0] - drone.lead_s
+    flight = record_drone_video(raw_dir / session / "drone", rw, proprio.truth, config.scale,
+                                cams.drone_fps, drone, drone_rng,
+                                drone_clock_start_s=first_frame_robot_s - offset)
+    timings["drone_video"] = time.perf_counter() - start
+    start = time.perf_counter()
     step = max(1, int(round(TRUTH_RESOLUTION_M / config.world.resolution_m)))
     recipe = {"site": site, "seed": config.seed, "size_m": config.world.size_m,
               "resolution_m": config.world.resolution_m, "stream": "site_streams(seed, site)[0]",
               "stored_every_nth_cell": step}
     write_site_truth(truth_dir, session, world.downsampled(step), proprio.truth, overwrite=True,
                      origin=origin, extra={"robot_clock_start_s": t0, "world_recipe": recipe})
-    timings["write"] = time.perf_counter() - start
-    return SessionRecord(session, site, world, proprio, timings)
+    write_flight_truth(truth_dir / session, flight)
+    add_truth_items(truth_dir, session, {
+        "drone_clock_offset_s": flight.clock_offset_s,
+        "ground_camera_frames": frames[0] if frames else 0,
+        "ground_camera_extrinsics": {"T_base_cam": mount.transform().tolist(),
+                                     "xyz_m": list(mount.xyz_m), "rpy_rad": list(mount.rpy_rad)},
+    })
+    timings["truth"] = time.perf_counter() - start
+    return SessionRecord(session, site, world, proprio, flight, timings)
+
+
+def write_flight_truth(folder: Path, flight: DroneTrajectory) -> None:
+    """The drone camera's true states at each video frame: ``flight.parquet``."""
+    pd.DataFrame({
+        "t": flight.t, "t_drone": flight.t_drone,
+        "x_m": flight.position_m[:, 0], "y_m": flight.position_m[:, 1], "z_m": flight.position_m[:, 2],
+        "yaw_rad": flight.yaw_rad, "tilt_roll_rad": flight.tilt_rad[:, 0],
+        "tilt_pitch_rad": flight.tilt_rad[:, 1],
+    }).to_parquet(folder / "flight.parquet", index=False)
 
 
 def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
@@ -103,7 +147,7 @@ def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
     records = []
     for index, site in enumerate(tqdm(config.sites, desc="sites", disable=not progress)):
         records.append(record_site(config, site, FOREST_SITES.index(site), raw_dir, truth_dir))
-    (campus_rng,) = site_streams(config.seed, "campus", count=1)
+    campus_rng = site_streams(config.seed, "campus", count=1)[0]
     campus = build_campus_world(config.campus_size_m, config.campus_resolution_m, campus_rng)
     step = max(1, int(round(TRUTH_RESOLUTION_M / config.campus_resolution_m)))
     campus.downsampled(step).save(truth_dir / "campus" / "world")

@@ -102,7 +102,9 @@ def record_drone_video(folder: Path, rw: RenderWorld, truth: TrueMotion, scale: 
     flight = fly_drone(truth, fps, drone, rng, drone_clock_start_s)
     folder.mkdir(parents=True, exist_ok=True)
     video = folder / "video.mp4"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), fps,
+    # written under a temporary name and renamed when complete: no half video looks finished
+    partial = folder / ".video.partial.mp4"
+    writer = cv2.VideoWriter(str(partial), cv2.VideoWriter_fourcc(*"mp4v"), fps,
                              (camera.width, camera.height))
     if not writer.isOpened():
         raise CaptureError(f"OpenCV cannot open an MP4 writer for {video}")
@@ -117,8 +119,12 @@ def record_drone_video(folder: Path, rw: RenderWorld, truth: TrueMotion, scale: 
             exposure = target if exposure is None else exposure + 0.2 * (target - exposure)
             image, _ = apply_sensor(radiance, rng, sensor, exposure=exposure)
             writer.write(cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-    finally:
+    except BaseException:
         writer.release()
+        partial.unlink(missing_ok=True)
+        raise
+    writer.release()
+    partial.replace(video)
     meta: dict[str, Any] = {
         "file": video.name, "camera": "DJI Mavic 3E wide (simulated)", "fps": float(fps),
         "width": camera.width, "height": camera.height, "frame_count": len(flight.t),

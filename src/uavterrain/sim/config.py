@@ -97,6 +97,29 @@ class GeodeticOrigin:
 
 
 @dataclass(frozen=True)
+class CameraRates:
+    ground_rate_hz: float          # ZED X frames written to the bag
+    jpeg_quality: int              # of the ZED X CompressedImage frames
+    drone_fps: float               # of the drone's video
+    drone_altitude_m: float        # hover height above the robot's ground
+    drone_clock_offset_max_s: float  # |t_robot - t_drone| is drawn up to this
+
+    @classmethod
+    def from_params(cls, ground: dict[str, Any], drone: dict[str, Any]) -> "CameraRates":
+        quality = _get(ground, "jpeg_quality", "sim.ground_camera")
+        if isinstance(quality, bool) or not isinstance(quality, int) or not 10 <= quality <= 100:
+            raise SimConfigError(f"params sim.ground_camera.jpeg_quality must be an integer in 10..100, got {quality!r}")
+        return cls(
+            ground_rate_hz=_number(ground, "rate_hz", "sim.ground_camera", low=0.0, high=60.0),
+            jpeg_quality=quality,
+            drone_fps=_number(drone, "fps", "sim.drone", low=0.0, high=60.0),
+            drone_altitude_m=_number(drone, "altitude_m", "sim.drone", low=2.0, high=120.0),
+            drone_clock_offset_max_s=_number(drone, "clock_offset_max_s", "sim.drone", low=0.0,
+                                             strict_low=False),
+        )
+
+
+@dataclass(frozen=True)
 class SimConfig:
     seed: int
     scale: int                    # image resolutions divided by this (SIM.md "Scale")
@@ -108,6 +131,7 @@ class SimConfig:
     robot_start_unix_s: float     # robot clock at the start of the first session
     campus_size_m: tuple[float, float]
     campus_resolution_m: float
+    cameras: CameraRates
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> "SimConfig":
@@ -144,4 +168,5 @@ class SimConfig:
             robot_start_unix_s=_number(p, "robot_start_unix_s", "sim", low=0.0),
             campus_size_m=(float(campus_size[0]), float(campus_size[1])),
             campus_resolution_m=campus_res,
+            cameras=CameraRates.from_params(_get(p, "ground_camera", "sim"), _get(p, "drone", "sim")),
         )

@@ -111,3 +111,78 @@ def plot_signals(records: list[SessionRecord], duration_s: float = 6.0) -> Figur
     axes[0].legend(ncol=len(records), loc="upper right")
     fig.suptitle("Raw proprioception as recorded (IMU 100 Hz, battery 10 Hz)", fontsize=8)
     return fig
+
+
+def read_ground_frame(bag_dir, t_s: float) -> tuple[float, np.ndarray]:
+    """The recorded ZED X frame nearest to robot time ``t_s``: (stamp s, (H, W, 3) RGB uint8)."""
+    import cv2
+    from rosbags.highlevel import AnyReader
+
+    from uavterrain.sim.recorder import GROUND_IMAGE_TOPIC
+
+    best = None
+    with AnyReader([bag_dir]) as reader:
+        conns = [c for c in reader.connections if c.topic == GROUND_IMAGE_TOPIC]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            if best is None or abs(stamp - t_s) < abs(best[0] - t_s):
+                best = (stamp, bytes(msg.data))
+    if best is None:
+        raise ValueError(f"{bag_dir}: no {GROUND_IMAGE_TOPIC} frames")
+    bgr = cv2.imdecode(np.frombuffer(best[1], np.uint8), cv2.IMREAD_COLOR)
+    return best[0], cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def read_video_frame(video, index: int) -> np.ndarray:
+    """Frame ``index`` of an MP4 as (H, W, 3) RGB uint8."""
+    import cv2
+
+    cap = cv2.VideoCapture(str(video))
+    try:
+        cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+        ok, bgr = cap.read()
+    finally:
+        cap.release()
+    if not ok:
+        raise ValueError(f"{video}: cannot read frame {index}")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def plot_two_views(raw_dir, records: list[SessionRecord]) -> Figure:
+    """The paper's Fig. 1: the same moment seen from the drone and from the ground camera."""
+    fig, axes = plt.subplots(len(records), 2, figsize=(7.0, 2.1 * len(records)), squeeze=False,
+                             gridspec_kw={"width_ratios": [1.78, 1.6]}, layout="constrained")
+    for row, record in enumerate(records):
+        start, stop = straight_window(record, 1e9)
+        flight = record.flight
+        k = int(np.argmin(np.abs(flight.t - 0.5 * (start + stop))))
+        drone = read_video_frame(raw_dir / record.session / "drone" / "video.mp4", k)
+        stamp, ground = read_ground_frame(raw_dir / record.session / "bag", float(flight.t[k]))
+        axes[row, 0].imshow(drone)
+        axes[row, 1].imshow(ground)
+        axes[row, 0].set_ylabel(record.site, color=TERRAIN_COLORS.get(record.site, "black"))
+        for ax in axes[row]:
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.grid(False)
+        axes[row, 1].set_title(f"Δt = {1000 * (stamp - flight.t[k]):+.0f} ms", fontsize=6, loc="right")
+    axes[0, 0].set_title("drone (nadir, ~10 m)")
+    axes[0, 1].set_title("ground camera (0.8 m)")
+    return fig
+
+
+def plot_visibility(curve, nadir: dict[str, float]) -> Figure:
+    """Visible-ground fraction against distance for the ground camera, and the nadir view."""
+    fig, ax = plt.subplots(figsize=(3.4, 2.4), layout="constrained")
+    mid = 0.5 * (curve["distance_lo_m"] + curve["distance_hi_m"])
+    ax.plot(mid, curve["visible_fraction"], "o-", color="#d95f02", label="ground camera, measured")
+    ax.plot(mid, curve["beer_lambert"], "--", color="#d95f02", label="ground camera, Beer–Lambert")
+    ax.axhline(nadir["visible_fraction"], color="#1b6ca8", label="drone nadir, measured")
+    ax.axhline(nadir["beer_lambert"], color="#1b6ca8", ls="--", label="drone nadir, Beer–Lambert")
+    ax.set_yscale("log")
+    ax.set_ylim(1e-4, 1.0)
+    ax.set_xlabel("horizontal distance to the ground point (m)")
+    ax.set_ylabel("visible bare-ground fraction")
+    ax.legend(fontsize=6)
+    return fig

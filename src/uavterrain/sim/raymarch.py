@@ -23,7 +23,7 @@ G_LEAF = 0.5
 
 # indices into the float64 parameter vector ``prm`` built by the renderer
 P_X0, P_Y0, P_RES, P_VOX, P_ZMIN, P_ZMAX = 0, 1, 2, 3, 4, 5
-P_SUN, P_ESUN, P_ESKY, P_SKYRGB, P_LODBIAS, P_ANISO, P_LSEED = 6, 9, 10, 11, 14, 15, 16
+P_SUN, P_ESUN, P_ESKY, P_SKYRGB, P_BLUR, P_ANISO, P_LSEED = 6, 9, 10, 11, 14, 15, 16
 N_PRM = 17
 # layout of one row of the ``boxes`` array
 B_R, B_C, B_LO, B_HI, B_ALB, B_TEXHALF = 0, 9, 12, 15, 18, 21
@@ -35,7 +35,6 @@ _GOLD = np.uint64(0x9E3779B97F4A7C15)
 _K1 = np.uint64(0xD6E8FEB86659FD93)
 _K2 = np.uint64(0xA0761D6478BD642F)
 _K3 = np.uint64(0xE7037ED1A0B428DB)
-_LOW32 = np.int64(0xFFFFFFFF)
 _TO_UNIT = 1.0 / 9007199254740992.0
 
 
@@ -53,9 +52,27 @@ def _mix(h):
 @njit(cache=True)
 def hash_unit(a, b, c, seed):
     """Uniform float in [0, 1) from four integers; the same inputs always give the same value."""
-    h = ((np.uint64(np.int64(a) & _LOW32) * _K1) ^ (np.uint64(np.int64(b) & _LOW32) * _K2)
-         ^ (np.uint64(np.int64(c) & _LOW32) * _K3) ^ (np.uint64(np.int64(seed) & _LOW32) * _GOLD))
+    # the key wraps modulo 2^64 (negative indices included); the finaliser does the mixing
+    h = (np.uint64(np.int64(a)) * _K1 + np.uint64(np.int64(b)) * _K2
+         + np.uint64(np.int64(c)) * _K3 + np.uint64(np.int64(seed)) * _GOLD)
     return float(_mix(h) >> np.uint64(11)) * _TO_UNIT
+
+
+@njit(cache=True)
+def leaf_plane(ix, iy, iz, seed, e):
+    """The leaf of voxel (ix, iy, iz): plane ``n · (x - c) = s`` clipped to the voxel (centre c).
+
+    The normal is uniform on the sphere and the offset uniform over the voxel's extent along it
+    (``|s| <= e·|n|₁/2``): such a random plane crosses any chord of length l inside the voxel
+    with probability ``l / 3e`` whatever its direction (Cauchy-Crofton), which makes the canopy
+    exactly isotropic. Returns (nx, ny, nz, s).
+    """
+    nz = 2.0 * hash_unit(ix, iy, iz, seed + 1) - 1.0
+    phi = 2.0 * math.pi * hash_unit(ix, iy, iz, seed + 2)
+    rho = math.sqrt(max(0.0, 1.0 - nz * nz))
+    nx, ny = rho * math.cos(phi), rho * math.sin(phi)
+    width = e * (abs(nx) + abs(ny) + abs(nz))
+    return nx, ny, nz, (hash_unit(ix, iy, iz, seed + 3) - 0.5) * width
 
 
 # -- bodies ------------------------------------------------------------------------------------
@@ -170,7 +187,7 @@ def _cell_index(p, q, n):
     return min(max(int(math.floor(p + bias)), 0), n - 1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, mx_w, prm):
     """First ground or leaf hit of a unit ray before ``t_limit``.
 
@@ -181,9 +198,14 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
     node's ``mx`` bound and skips the node if it leaves first. Inside a small leafy node that
     it crosses above the ground bound, only the leaf voxels are walked (3-D DDA, whose state
     carries over from node to node); at a single cell the bilinear ground patch is also solved
-    exactly (quadratic in t), so no ground feature is ever stepped over. A voxel of edge e is
-    occupied iff hash(ix, iy, iz, seed) < 1 - exp(-G·LAD·e) and its centre lies between the
-    ground and the canopy top of the raster sample nearest to it.
+    exactly (quadratic in t), so no ground feature is ever stepped over.
+
+    Leaves: a voxel of edge e holds a leaf iff its centre lies between the ground and the canopy
+    top of the raster sample nearest to it and hash(ix, iy, iz, seed) < leafp = 3·(1 - exp(-G·LAD·e));
+    the leaf is the random plane of :func:`leaf_plane`. A ray crossing a voxel over a chord l
+    then meets a leaf with probability (1 - exp(-G·LAD·e))·l/e, so the gap fraction along any
+    path of length L through the canopy is exp(-G·LAD·L): exp(-G·LAI) at nadir, exp(-G·LAI/cos θ)
+    at zenith angle θ (Beer-Lambert with a spherical leaf-angle distribution).
     """
     x0, y0, res, e = prm[P_X0], prm[P_Y0], prm[P_RES], prm[P_VOX]
     nh, nw = height.shape
@@ -206,6 +228,7 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
     if t0 >= t1:
         return SKY, BIG, False, 0, 0, 0
     seed = np.int64(prm[P_LSEED])
+    inv_res = 1.0 / res
     inv_du = 1.0 / du if du != 0.0 else BIG
     inv_dv = 1.0 / dv if dv != 0.0 else BIG
     inv_dz = 1.0 / dz if dz != 0.0 else BIG
@@ -219,12 +242,15 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
     dda_tv = 0.0  # entry parameter of the voxel the walk stopped at (not yet tested)
     col_x = col_y = np.int64(-(1 << 62))  # voxel column whose raster sample is cached
     col_p = col_g = col_top = np.float32(0.0)
+    # a leaf met beyond the current node's segment: returned unless the ground comes first
+    leaf_t, lx, ly, lz = BIG, 0, 0, 0
     ix = iy = iz = sx = sy = sz = 0
     tvx = tvy = tvz = dvx = dvy = dvz = 0.0
     t = t0
+    cj, ci = _cell_index(pu + t * du, du, ncu), _cell_index(pv + t * dv, dv, ncv)
     while t < t1:
-        uu, vv = pu + t * du, pv + t * dv
-        cj, ci = _cell_index(uu, du, ncu), _cell_index(vv, dv, ncv)
+        if t >= leaf_t:
+            return LEAF, leaf_t, through, lx, ly, lz
         nj, ni = cj >> level, ci >> level
         if du > 0.0:
             tx = (((nj + 1) << level) - pu) * inv_du
@@ -253,7 +279,9 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
             tg = BIG
             if level > 0:
                 if not (level <= 4 and cf[node] and z_low > gx[node]):
-                    t = tin
+                    if tin > t:
+                        t = tin
+                        cj, ci = _cell_index(pu + t * du, du, ncu), _cell_index(pv + t * dv, dv, ncv)
                     level -= 1
                     continue
                 walk_end = te  # leaves only: the ground stays below the ray in this node
@@ -272,7 +300,7 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
                         if sg < BIG:
                             tg = tin + sg
                 walk_end = min(te, tg) if cf[node] else -1.0
-            if walk_end >= tin:
+            if walk_end >= tin and leaf_t == BIG:
                 through = True
                 if dda_t != tin:
                     tm = tin + 1e-9
@@ -286,13 +314,24 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
                     if ix != col_x or iy != col_y:
                         # the raster sample under this voxel column (nearest to its centre)
                         col_x, col_y = ix, iy
-                        i = min(max(int(math.floor(((iy + 0.5) * e - y0) / res + 0.5)), 0), nh - 1)
-                        j = min(max(int(math.floor(((ix + 0.5) * e - x0) / res + 0.5)), 0), nw - 1)
+                        i = min(max(int(math.floor(((iy + 0.5) * e - y0) * inv_res + 0.5)), 0), nh - 1)
+                        j = min(max(int(math.floor(((ix + 0.5) * e - x0) * inv_res + 0.5)), 0), nw - 1)
                         col_p, col_g, col_top = leafp[i, j], height[i, j], ctop[i, j]
                     zc = (iz + 0.5) * e
                     if col_p > 0.0 and zc <= col_top and zc >= col_g:
                         if hash_unit(ix, iy, iz, seed) < col_p:
-                            return LEAF, max(tv, tin), through, ix, iy, iz
+                            nx, ny, nz, off = leaf_plane(ix, iy, iz, seed, e)
+                            nd = nx * d[0] + ny * d[1] + nz * d[2]
+                            if nd != 0.0:
+                                t_leaf = (off - nx * (o[0] - (ix + 0.5) * e) - ny * (o[1] - (iy + 0.5) * e)
+                                          - nz * (o[2] - zc)) / nd
+                                if t_leaf >= max(tv, tin) and t_leaf < min(tvx, min(tvy, tvz)):
+                                    # voxels further on start after this one ends: the first
+                                    # leaf found is the nearest
+                                    if t_leaf <= walk_end:
+                                        return LEAF, t_leaf, through, ix, iy, iz
+                                    leaf_t, lx, ly, lz = t_leaf, ix, iy, iz
+                                    break
                     if tvx <= tvy and tvx <= tvz:
                         tv, ix, tvx = tvx, ix + sx, tvx + dvx
                     elif tvy <= tvz:
@@ -301,14 +340,16 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
                         tv, iz, tvz = tvz, iz + sz, tvz + dvz
                 dda_t, dda_tv = walk_end, tv
             if tg < BIG:
+                if leaf_t < tg:
+                    return LEAF, leaf_t, through, lx, ly, lz
                 return GROUND, tg, through, 0, 0, 0
         # done with this node: climb when the next node has another parent
-        if level < top:
-            cj2 = _cell_index(pu + te * du, du, ncu) >> level
-            ci2 = _cell_index(pv + te * dv, dv, ncv) >> level
-            if (cj2 >> 1) != (nj >> 1) or (ci2 >> 1) != (ni >> 1):
-                level += 1
         t = te
+        cj, ci = _cell_index(pu + t * du, du, ncu), _cell_index(pv + t * dv, dv, ncv)
+        if level < top and ((cj >> (level + 1)) != (nj >> 1) or (ci >> (level + 1)) != (ni >> 1)):
+            level += 1
+    if leaf_t <= t1:
+        return LEAF, leaf_t, through, lx, ly, lz
     return SKY, BIG, through, 0, 0, 0
 
 
@@ -330,29 +371,39 @@ def _bilinear3(tex, off, nh, nw, x, y):
 
 
 @njit(cache=True)
+def _level_variance(level):
+    # variance (cells²) of the kernel behind a texel of pyramid level L: the [1 3 3 1]/8 steps
+    # (0.75 · 4^(k-1) each) plus the bilinear tent of that level (4^L / 6)
+    return (5.0 / 12.0) * 4.0 ** level - 0.25
+
+
+@njit(cache=True, inline="always")
 def sample_footprint(tex, off, nh, nw, u, v, aux, auy, avx, avy, prm):
     """Mean radiance over a pixel footprint centred at grid point (u, v).
 
-    The footprint is the parallelogram spanned by (aux, auy) and (avx, avy), in cells. The mip
-    level matches its minor axis (``prm[P_LODBIAS]`` sets the kernel width); weighted taps spread
-    along the major axis (anisotropic filtering), at most ``prm[P_ANISO]`` of them.
+    The footprint is the parallelogram spanned by (aux, auy) and (avx, avy), in cells. The
+    filter has standard deviation ``prm[P_BLUR]`` x the footprint along both of its axes; the
+    default 1/sqrt(6) is the tent of two footprints, i.e. the pixel box convolved with a box of
+    the same size standing for the optics and demosaicing of a real camera (MTF sinc²). Across,
+    the pyramid level supplies it (two levels blended to the exact variance); along the major
+    axis, tent-weighted taps one kernel-width apart supply the rest, at most ``prm[P_ANISO]``.
     """
     p = aux * aux + avx * avx
     r = auy * auy + avy * avy
     q = aux * auy + avx * avy
     mean, dev = 0.5 * (p + r), math.sqrt(0.25 * (p - r) ** 2 + q * q)
-    major = math.sqrt(mean + dev)
-    minor = math.sqrt(max(mean - dev, 0.0))
+    beta2 = prm[P_BLUR] * prm[P_BLUR]
+    v_major = beta2 * (mean + dev)
+    v_kernel = beta2 * max(mean - dev, 0.0)
     max_aniso = prm[P_ANISO]
-    nlev = off.shape[0]
-    # Along the major axis the taps are weighted by a tent spanning two footprints (pixel box
-    # convolved with a box of the same size, the optics and demosaicing of a real camera: MTF
-    # sinc²), one (biased) texel apart so their kernels overlap: a pattern finer than the
-    # footprint then leaves no residual contrast that pixel sampling could fold into a beat.
-    lod = math.log2(max(minor, 1e-6)) + prm[P_LODBIAS]
-    lod = max(lod, math.log2(max(2.0 * major, 1e-6) / max_aniso), 0.0)
-    lod = min(lod, nlev - 1.0)
-    taps = min(int(max_aniso), max(1, int(math.ceil(2.0 * major / 2.0 ** lod - 0.5))))
+    spacing = max(1.0, 1.55 * math.sqrt(v_kernel))
+    half = math.sqrt(6.0 * max(v_major - v_kernel, 0.0))  # tent half-width giving the rest
+    taps = max(1, int(math.ceil(2.0 * half / spacing - 0.5)))
+    if taps > max_aniso:
+        # too elongated for the tap budget: widen the kernel until the taps overlap again
+        taps = int(max_aniso)
+        v_kernel = max(v_kernel, (2.0 * half / max_aniso / 1.55) ** 2)
+        half = math.sqrt(6.0 * max(v_major - v_kernel, 0.0))
     ax, ay = 1.0, 0.0
     if taps > 1:
         # eigenvector of [[p, q], [q, r]] for the larger eigenvalue: the footprint's long axis
@@ -361,15 +412,20 @@ def sample_footprint(tex, off, nh, nw, u, v, aux, auy, avx, avy, prm):
         en = math.sqrt(ex * ex + ey * ey)
         if en > 0.0:
             ax, ay = ex / en, ey / en
-    l0 = int(lod)
+    nlev = off.shape[0]
+    l0, f = 0, 0.0
+    if v_kernel > _level_variance(0):
+        l0 = min(int(math.floor(0.5 * math.log2((v_kernel + 0.25) * 2.4))), nlev - 1)
+        if l0 < nlev - 1:
+            v0, v1 = _level_variance(l0), _level_variance(l0 + 1)
+            f = min(max((v_kernel - v0) / (v1 - v0), 0.0), 1.0)
     l1 = min(l0 + 1, nlev - 1)
-    f = lod - l0
     s0, s1 = 1.0 / float(1 << l0), 1.0 / float(1 << l1)
-    blend = l1 != l0 and f > 1e-3
+    blend = f > 1e-3
     rr = gg = bb = wsum = 0.0
     for k in range(taps):
-        x_k = ((k + 0.5) / taps - 0.5) * 2.0 * major
-        w_k = 1.0 - abs(x_k) / major if taps > 1 else 1.0
+        x_k = ((k + 0.5) / taps - 0.5) * 2.0 * half
+        w_k = 1.0 - abs(x_k) / half if taps > 1 else 1.0
         uk, vk = u + x_k * ax + 0.5, v + x_k * ay + 0.5
         r0, g0, b0 = _bilinear3(tex, off[l0], nh[l0], nw[l0], uk * s0 - 0.5, vk * s0 - 0.5)
         if blend:
@@ -384,17 +440,13 @@ def sample_footprint(tex, off, nh, nw, u, v, aux, auy, avx, avy, prm):
 
 @njit(cache=True)
 def shade_leaf(d, ix, iy, iz, height, ctop, lad, canopy_alb, prm):
-    """Radiance of a leaf voxel: hashed leaf normal facing the viewer, light dimmed with depth."""
+    """Radiance of the leaf of a voxel: its normal turned to the viewer, light dimmed with depth."""
     e, seed = prm[P_VOX], np.int64(prm[P_LSEED])
     nh, nw = height.shape
     i = min(max(int(math.floor(((iy + 0.5) * e - prm[P_Y0]) / prm[P_RES] + 0.5)), 0), nh - 1)
     j = min(max(int(math.floor(((ix + 0.5) * e - prm[P_X0]) / prm[P_RES] + 0.5)), 0), nw - 1)
-    h1 = hash_unit(ix, iy, iz, seed + 1)
-    h2 = hash_unit(ix, iy, iz, seed + 2)
-    h3 = hash_unit(ix, iy, iz, seed + 3)
-    nz = 2.0 * h1 - 1.0
-    rho = math.sqrt(max(0.0, 1.0 - nz * nz))
-    nx, ny = rho * math.cos(2 * math.pi * h2), rho * math.sin(2 * math.pi * h2)
+    nx, ny, nz, _ = leaf_plane(ix, iy, iz, seed, e)
+    h3 = hash_unit(ix, iy, iz, seed + 4)
     if nx * d[0] + ny * d[1] + nz * d[2] > 0.0:
         nx, ny, nz = -nx, -ny, -nz
     # leaves deeper in the canopy are shaded by those above them (Beer-Lambert on the light)
@@ -485,11 +537,11 @@ def render_image(M, o, stride, seed, max_sub, height, ctop, leafp, lad, canopy_a
                     out_xyz[row, col, k] = o[k] + t * dun[k] / norm
             n = 1
             if kind == BODY:
-                n = 2
+                n = min(max_sub, 2)
             elif through and kind != SKY:
                 foot = t * pix / norm
                 if foot > 0.75 * e:
-                    n = max(2, min(max_sub, int(math.ceil(foot / e))))
+                    n = min(max_sub, max(2, int(math.ceil(foot / e))))
             if n > 1:
                 sub_u, sub_v = eu / n, ev / n
                 cr = cg = cb = 0.0

@@ -7,9 +7,12 @@ and the drone's Mavic 3E (DESIGN.md "Boundaries"). What a ray can hit:
   exact per-cell solve, so a 3 cm root is never stepped over; its radiance (albedo lit by the
   surface normal, sun + sky, dimmed under canopy) is baked once per world into a pyramid that is
   sampled at the level matching the pixel's footprint, with taps along the footprint's long axis;
-- leaves: seeded voxels of edge ``World.leaf_voxel_m`` inside ``[ground, ground + canopy]``,
-  occupied with probability ``1 - exp(-G·LAD·e)`` (G = 0.5), so a nadir ray through a canopy of
-  leaf-area index LAI reaches the ground with probability ``exp(-G·LAI)`` (Beer-Lambert);
+- leaves: seeded voxels of edge ``World.leaf_voxel_m`` inside ``[ground, ground + canopy]``, each
+  holding with probability ``3(1 - exp(-G·LAD·e))`` (G = 0.5) one flat leaf, a random plane
+  clipped to the voxel. A ray then reaches the ground through a canopy of leaf-area index LAI
+  with probability ``exp(-G·LAI/cos θ)`` at any zenith angle θ (Beer-Lambert, spherical leaf
+  angles). Opaque cubes occupied with ``1 - exp(-G·LAD·e)`` would match at nadir only: their
+  cross-section grows as |dx| + |dy| + |dz|, up to √3 times too dark a canopy edge-on;
 - bodies: oriented boxes (the robot, with its ArUco marker on the roof).
 
 Pixels whose footprint is wider than a leaf voxel, or that meet a body, are supersampled.
@@ -220,7 +223,10 @@ def prepare_world(world: World, lighting: Lighting = Lighting()) -> RenderWorld:
     c = np.asarray(world.canopy_height_m, dtype=np.float32)
     lad = np.ascontiguousarray(world.leaf_area_density, dtype=np.float32)
     leafy = (c > 0) & (lad > 0)
-    leafp = np.where(leafy, -np.expm1(-rm.G_LEAF * lad * e), 0.0).astype(np.float32)
+    # a leaf-bearing voxel's random plane crosses a chord l with probability l / 3e (raymarch):
+    # three times the opaque-cube probability gives the same Beer-Lambert gap at every angle
+    leafp = np.where(leafy, np.minimum(1.0, -3.0 * np.expm1(-rm.G_LEAF * lad * e)), 0.0)
+    leafp = leafp.astype(np.float32)
     ctop = (h + np.where(leafy, c, 0.0)).astype(np.float32)
     # a voxel over a cell may take its canopy from a sample up to ~0.7 e + res / 2 away
     r = int(math.ceil((0.71 * e + 0.5 * res) / res))
@@ -277,12 +283,14 @@ def _coprime_stride(n: int) -> int:
 
 def render_hits(world: World | RenderWorld, camera: PinholeCamera, T_world_cam: np.ndarray,
                 scene: Scene = Scene(), seed: int = 0, *, max_subsamples: int = 3,
-                lod_bias: float = -0.65, max_anisotropy: int = 16) -> Hits:
+                footprint_blur: float = 0.408, max_anisotropy: int = 16) -> Hits:
     """Trace one image: per-pixel hit distance, kind and point of the centre ray, and radiance.
 
     ``T_world_cam`` (4, 4) is the optical frame's pose in ENU. ``seed`` drives the sub-pixel
     jitter only (leaf voxels come from ``World.seed``); the same inputs give identical arrays.
-    ``lod_bias`` (log2 texels) sets the footprint filter's width relative to the pixel.
+    ``footprint_blur`` is the texture filter's standard deviation per pixel footprint (1/sqrt(6):
+    pixel box convolved with an equal box for optics and demosaicing, MTF sinc²);
+    ``max_anisotropy`` caps the taps along a slanted footprint.
     """
     rw = world if isinstance(world, RenderWorld) else prepare_world(world, scene.lighting)
     if rw.lighting != scene.lighting:
@@ -298,7 +306,7 @@ def render_hits(world: World | RenderWorld, camera: PinholeCamera, T_world_cam: 
     prm[rm.P_SUN:rm.P_SUN + 3] = light.sun_direction()
     prm[[rm.P_ESUN, rm.P_ESKY]] = light.sun_irradiance, light.sky_irradiance
     prm[rm.P_SKYRGB:rm.P_SKYRGB + 3] = light.sky_radiance_rgb
-    prm[[rm.P_LODBIAS, rm.P_ANISO, rm.P_LSEED]] = lod_bias, max(1, max_anisotropy), w.seed
+    prm[[rm.P_BLUR, rm.P_ANISO, rm.P_LSEED]] = footprint_blur, max(1, max_anisotropy), w.seed
     boxes, box_tex = _pack_boxes(tuple(scene.bodies))
     M = np.ascontiguousarray(T[:3, :3] @ np.linalg.inv(camera.K))
     o = np.ascontiguousarray(T[:3, 3])

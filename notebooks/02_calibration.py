@@ -1,0 +1,118 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python (uavterrain)
+#     language: python
+#     name: uavterrain
+# ---
+
+# %% [markdown]
+# # 02 · Calibration: camera → robot extrinsics from a chessboard on the ground
+#
+# Paper Sec. III-B ("Patch Extraction"): the ground camera's images are projected to a bird's-eye
+# view through the ground plane, which needs the rigid transform ${}^R_C\mathbf{T}$ between the
+# camera's optical frame $C$ and the robot's base link $R$. The paper finds it "by placing a
+# chessboard on a flat ground in front of the robot". Here the robot stands at rest and the board
+# is laid at several placements in front of it; each placement's position and yaw in base_link
+# was taped in the field (`data/raw/calibration/capture.yaml`).
+#
+# In every image the board's inner corners are detected (`cv2.findChessboardCorners`, refined by
+# `cv2.cornerSubPix`) and its pose is solved with `cv2.solvePnP` from the intrinsics of
+# `camera_info.yaml`. A board on the ground fixes the camera's height, roll and pitch by itself;
+# x, y and yaw come only from the tape. Since the camera never moves between captures, one
+# transform must explain every board: it is solved jointly over all of them, each board allowed
+# a small in-plane correction (x, y, yaw) held to the tape's stated accuracy. The result, the
+# intrinsics, the reprojection errors, the per-placement spread and the captures skipped go to
+# `data/calibration.yaml` for the patch extraction stage (`uavterrain.calibration` has the
+# details).
+
+# %% tags=["parameters"]
+from uavterrain.params import load_section
+
+calibration = load_section("calibration")
+
+# %%
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from uavterrain import paths
+from uavterrain.calibration import (Settings, board_transform, calibrate, calibration_document,
+                                    project, read_capture_image, write_calibration)
+from uavterrain.plotting import save_figure, use_style
+
+source = "data/raw/calibration"
+result = calibrate(paths.project_path(source), Settings.from_params(calibration))
+document = calibration_document(result, source)
+written = write_calibration(result, paths.project_path("data/calibration.yaml"), source)
+print(f"wrote {written}: {document['captures']['used']} captures used, "
+      f"{document['captures']['skipped']} skipped")
+for skip in document["captures"]["skipped_files"]:
+    print(f"  skipped {skip['image']}: {skip['reason']}")
+
+# %% [markdown]
+# ## The extrinsics
+# `mount`: the camera centre in base_link and the roll, pitch, yaw of its viewing direction
+# (REP 103: a positive pitch looks down); `mount_standard_error`: formal 1σ of the joint solve;
+# `mount_tape_only`: one PnP over all boards at exactly their taped placements, for comparison.
+
+# %%
+pd.DataFrame({k: document[k] for k in ("mount", "mount_standard_error", "mount_tape_only")}).round(4)
+
+# %% [markdown]
+# ## Per capture
+# Each board's own estimate (its PnP pose combined with its taped placement), the reprojection
+# error of the joint model (`rms_px`) and of the board's own pose (`board_rms_px`), and the
+# correction of the taped placement that the joint solve found.
+
+# %%
+per_capture = pd.json_normalize(document["per_capture"]).set_index("image")
+per_capture.round(4)
+
+# %% [markdown]
+# ## Detected corners and their reprojection
+# Top: a few captures, with the detected corners (circles) and the corners reprojected through
+# the joint solution (crosses), cropped around the board. Bottom: camera height, pitch and roll
+# that each placement alone implies, against the joint solution (line, ±1σ formal error band).
+
+# %%
+use_style()
+shown = result.views[:: max(1, len(result.views) // 3)][:3]
+fig = plt.figure(figsize=(7.0, 4.6))
+grid = fig.add_gridspec(2, 3, height_ratios=[1.2, 1.0])
+T_cam_base = np.linalg.inv(result.T_base_cam)
+board = result.captures.board
+for k, view in enumerate(shown):
+    ax = fig.add_subplot(grid[0, k])
+    c = view.capture
+    T = T_cam_base @ board_transform(c.x_m + view.correction[0], c.y_m + view.correction[1],
+                                     c.yaw_deg + view.correction[2], board.thickness_m)
+    uv = project(board.corners_board(), T, result.captures.intrinsics)
+    ax.imshow(read_capture_image(c.image))
+    ax.plot(*view.corners_px.T, "o", ms=4, mfc="none", mec="#1b6ca8", mew=0.8, label="detected")
+    ax.plot(*uv.T, "+", ms=5, color="#d95f02", mew=0.8, label="reprojected")
+    lo, hi = view.corners_px.min(axis=0) - 25, view.corners_px.max(axis=0) + 25
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(hi[1], lo[1])
+    ax.set_title(f"{c.name.split('/')[-1]}: {view.rms_px:.2f} px RMS", fontsize="small")
+    ax.set_xticks([])
+    ax.set_yticks([])
+fig.axes[0].legend(fontsize="x-small", loc="upper left")
+quantities = [("height_m", "height (m)"), ("pitch_deg", "pitch (deg)"), ("roll_deg", "roll (deg)")]
+for k, (key, label) in enumerate(quantities):
+    ax = fig.add_subplot(grid[1, k])
+    ax.plot(np.arange(len(per_capture)), per_capture[key], "o", ms=4, color="#1b6ca8")
+    joint, se = document["mount"][key], document["mount_standard_error"][key]
+    ax.axhline(joint, color="k", lw=0.8)
+    ax.axhspan(joint - se, joint + se, color="0.8", lw=0)
+    ax.set_xlabel("capture")
+    ax.set_ylabel(label)
+fig.tight_layout()
+figures = save_figure(fig, "calibration")
+
+# %%
+pd.DataFrame(document["spread"]).T.round(4)
