@@ -52,3 +52,21 @@ stages:
     metrics:
       - results/ingest_report.json:
           cache: false
+
+  calibration:
+    cmd: python -m uavterrain.notebooks calibration
+    deps:
+      - notebooks/02_calibration.py
+      - data/raw/calibration
+      - src/uavterrain/calibration.py
+      - src/uavterrain/geometry.py
+      - src/uavterrain/params.py
+      - src/uavterrain/paths.py
+      - src/uavterrain/plotting.py
+    params:
+      - calibration
+    outs:
+      - data/calibration.yaml
+      - reports/02_calibration.ipynb
+      - figures/calibration.png
+      - figures/calibration.pdf

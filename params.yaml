@@ -78,3 +78,14 @@ ingest:
       topic: /zed_node/left_raw/camera_info
       msgtype: sensor_msgs/msg/CameraInfo
       required: true
+
+calibration:
+  # detection: findChessboardCorners runs on the image enlarged by each factor in turn until the
+  # board is found (far squares are a few px deep at scale 4; the quad finder needs more)
+  upsample_factors: [2, 3, 1]
+  subpix_window_frac: 0.5       # cornerSubPix half-window / the corner's local square height
+  max_board_rms_px: 1.0         # skip a capture whose own board pose leaves a larger residual
+  min_captures: 3               # fewer usable captures than this is an error
+  # tape accuracy used only where capture.yaml states none (its `measurement` block)
+  tape_position_sigma_m: 0.005
+  tape_yaw_sigma_deg: 0.5

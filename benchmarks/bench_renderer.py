@@ -76,13 +76,16 @@ def numpy_march(world, K, width, height, T_world_cam, steps: int = 160) -> np.nd
     return hit.reshape(height, width)
 
 
-def median_time(fn, repeats: int) -> float:
-    times = []
+def median_time(fn, repeats: int) -> tuple[float, float]:
+    """Median wall-clock and median process CPU time (s) of ``fn()``: on a shared machine the CPU
+    time per ray is the steadier figure; wall time is what a run waits for."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return float(np.median(wall)), float(np.median(cpu))
 
 
 def main() -> None:
@@ -99,21 +102,28 @@ def main() -> None:
     robot = renderer.robot_box(cam.body_pose((0.0, 0.0, 0.0), (0.0, 0.0, 0.3)))
     scene = renderer.Scene(bodies=(robot,))
     T_ground, T_drone = poses()
+    T_in_grass = cam.camera_pose(cam.body_pose((10.0, 0.0, 0.0), (0.0, 0.0, 0.3)),
+                                 cam.mount_transform(cam.ZED_X_MOUNT_XYZ_M))
     cams = {"ground (zed_x_left)": (cam.zed_x_left(args.scale), T_ground),
-            "drone (mavic_3e)": (cam.mavic_3e(args.scale), T_drone)}
+            "drone (mavic_3e)": (cam.mavic_3e(args.scale), T_drone),
+            "ground in grass": (cam.zed_x_left(args.scale), T_in_grass),
+            "drone over grass": (cam.mavic_3e(args.scale), cam.nadir_pose((10.0, 0.0, 10.0), 0.3))}
     print(f"numba threads: {os.environ.get('NUMBA_NUM_THREADS', 'default')}; world "
-          f"{world.shape[1]}x{world.shape[0]} cells built in {t_world:.2f} s, prepared in {t_prep:.2f} s")
+          f"{world.shape[1]}x{world.shape[0]} cells built in {t_world:.2f} s, "
+          f"prepared in {t_prep:.2f} s")
     t0 = time.perf_counter()
     renderer.render(rw, *cams["ground (zed_x_left)"], scene)
     print(f"first render call (numba compile or cache load): {time.perf_counter() - t0:.2f} s")
+    print("frame                  size     | renderer: wall, Mray/s, Mray per CPU-s "
+          "| numpy 160-step: wall, Mray/s | wall ratio")
     for name, (camera, T) in cams.items():
         rays = camera.width * camera.height
-        t_r = median_time(lambda: renderer.render(rw, camera, T, scene), args.repeats)
-        t_b = median_time(lambda: numpy_march(world, camera.K, camera.width, camera.height, T),
-                          max(1, args.repeats // 2))
-        print(f"{name:22s} {camera.width}x{camera.height}: renderer {t_r * 1e3:7.1f} ms "
-              f"{rays / t_r / 1e6:6.2f} Mray/s | numpy 160-step {t_b * 1e3:7.1f} ms "
-              f"{rays / t_b / 1e6:6.2f} Mray/s | ratio {t_b / t_r:5.1f}x")
+        t_r, c_r = median_time(lambda: renderer.render(rw, camera, T, scene), args.repeats)
+        t_b, _ = median_time(lambda: numpy_march(world, camera.K, camera.width, camera.height, T),
+                             max(1, args.repeats // 2))
+        print(f"{name:22s} {camera.width}x{camera.height}: {t_r * 1e3:6.0f} ms "
+              f"{rays / t_r / 1e6:5.2f} {rays / c_r / 1e6:5.2f} | {t_b * 1e3:6.0f} ms "
+              f"{rays / t_b / 1e6:5.2f} | {t_b / t_r:5.1f}x")
 
 
 if __name__ == "__main__":

@@ -61,7 +61,8 @@ for skip in document["captures"]["skipped_files"]:
 # `mount_tape_only`: one PnP over all boards at exactly their taped placements, for comparison.
 
 # %%
-pd.DataFrame({k: document[k] for k in ("mount", "mount_standard_error", "mount_tape_only")}).round(4)
+pd.DataFrame({k: document[k] for k in ("mount", "mount_standard_error",
+                                       "mount_tape_only")}).round(4)
 
 # %% [markdown]
 # ## Per capture
@@ -76,42 +77,53 @@ per_capture.round(4)
 # %% [markdown]
 # ## Detected corners and their reprojection
 # Top: a few captures, with the detected corners (circles) and the corners reprojected through
-# the joint solution (crosses), cropped around the board. Bottom: camera height, pitch and roll
-# that each placement alone implies, against the joint solution (line, ±1σ formal error band).
+# the joint solution (crosses), cropped around the board. Bottom: the camera height, pitch and
+# roll that each placement alone implies (dots), against the joint solution (line, with its
+# formal ±1σ band) and the plain PnP over the taped placements (dashed).
 
 # %%
 use_style()
 shown = result.views[:: max(1, len(result.views) // 3)][:3]
-fig = plt.figure(figsize=(7.0, 4.6))
-grid = fig.add_gridspec(2, 3, height_ratios=[1.2, 1.0])
+fig = plt.figure(figsize=(7.0, 4.8))
+grid = fig.add_gridspec(2, 3, height_ratios=[1.0, 1.1])
 T_cam_base = np.linalg.inv(result.T_base_cam)
-board = result.captures.board
+board, intrinsics = result.captures.board, result.captures.intrinsics
 for k, view in enumerate(shown):
     ax = fig.add_subplot(grid[0, k])
     c = view.capture
     T = T_cam_base @ board_transform(c.x_m + view.correction[0], c.y_m + view.correction[1],
                                      c.yaw_deg + view.correction[2], board.thickness_m)
-    uv = project(board.corners_board(), T, result.captures.intrinsics)
+    uv = project(board.corners_board(), T, intrinsics)
     ax.imshow(read_capture_image(c.image))
     ax.plot(*view.corners_px.T, "o", ms=4, mfc="none", mec="#1b6ca8", mew=0.8, label="detected")
-    ax.plot(*uv.T, "+", ms=5, color="#d95f02", mew=0.8, label="reprojected")
-    lo, hi = view.corners_px.min(axis=0) - 25, view.corners_px.max(axis=0) + 25
+    ax.plot(*uv.T, "+", ms=5, color="#d95f02", mew=0.8, label="reprojected (joint)")
+    lo = np.maximum(view.corners_px.min(axis=0) - 30, -0.5)
+    hi = np.minimum(view.corners_px.max(axis=0) + 30, [intrinsics.width - 0.5,
+                                                        intrinsics.height - 0.5])
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(hi[1], lo[1])
     ax.set_title(f"{c.name.split('/')[-1]}: {view.rms_px:.2f} px RMS", fontsize="small")
     ax.set_xticks([])
     ax.set_yticks([])
-fig.axes[0].legend(fontsize="x-small", loc="upper left")
-quantities = [("height_m", "height (m)"), ("pitch_deg", "pitch (deg)"), ("roll_deg", "roll (deg)")]
-for k, (key, label) in enumerate(quantities):
+    ax.grid(False)
+handles, labels = fig.axes[0].get_legend_handles_labels()
+quantities = [("height_m", "height (mm)", 1000.0), ("pitch_deg", "pitch (deg)", 1.0),
+              ("roll_deg", "roll (deg)", 1.0)]
+for k, (key, label, unit) in enumerate(quantities):
     ax = fig.add_subplot(grid[1, k])
-    ax.plot(np.arange(len(per_capture)), per_capture[key], "o", ms=4, color="#1b6ca8")
-    joint, se = document["mount"][key], document["mount_standard_error"][key]
-    ax.axhline(joint, color="k", lw=0.8)
-    ax.axhspan(joint - se, joint + se, color="0.8", lw=0)
+    ax.plot(np.arange(len(per_capture)), per_capture[key] * unit, "o", ms=4, color="#1b6ca8",
+            label="one placement")
+    joint, se = document["mount"][key] * unit, document["mount_standard_error"][key] * unit
+    ax.axhspan(joint - se, joint + se, color="0.85", lw=0, label="joint ±1σ")
+    ax.axhline(joint, color="k", lw=0.8, label="joint")
+    ax.axhline(document["mount_tape_only"][key] * unit, color="k", lw=0.8, ls="--",
+               label="PnP at taped placements")
     ax.set_xlabel("capture")
     ax.set_ylabel(label)
-fig.tight_layout()
+more_handles, more_labels = ax.get_legend_handles_labels()
+fig.legend(handles + more_handles, labels + more_labels, loc="lower center", ncol=3,
+           fontsize="x-small", frameon=False)
+fig.tight_layout(rect=(0, 0.07, 1, 1))
 figures = save_figure(fig, "calibration")
 
 # %%

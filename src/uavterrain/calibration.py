@@ -7,8 +7,9 @@ pose solved (``cv2.solvePnP``). A board on the ground fixes the camera's height,
 its own; x, y and yaw come only from the tape. Since the camera does not move between captures,
 one pose ``T_cam_base`` must explain every board: it is solved jointly, with a small in-plane
 correction per board (x, y, yaw) held to the tape's stated accuracy, so that the images, not the
-tape, decide what they can. Frames are REP 103 (base_link x forward, y left, z up, on the ground
-plane) and the optical frame (z forward, x right, y down); ``T_a_b`` maps points of ``b`` into ``a``.
+tape, decide what they can. Frames are REP 103 (base_link x forward, y left, z up, on the
+ground plane) and the optical frame (z forward, x right, y down); ``T_a_b`` maps points of ``b``
+into ``a``.
 
 Reads ``data/raw/calibration/`` (``capture.yaml``, ``camera_info.yaml``, images); knows nothing of
 the simulator.
@@ -65,7 +66,7 @@ class Intrinsics:
 
 @dataclass(frozen=True)
 class Capture:
-    """One image (``name`` as capture.yaml lists it) and the board's taped placement in base_link."""
+    """One image (``name`` as capture.yaml lists it) and the board's taped placement."""
 
     name: str
     image: Path
@@ -76,18 +77,18 @@ class Capture:
 
 @dataclass(frozen=True)
 class CaptureSet:
-    """Everything ``capture.yaml`` says; ``*_sigma`` is the stated accuracy of the tape (None: unstated)."""
+    """Everything ``capture.yaml`` says; ``*_sigma_*`` is the tape's accuracy (1σ)."""
 
     folder: Path
     board: Board
     intrinsics: Intrinsics
     captures: tuple[Capture, ...]
-    position_sigma_m: float | None
-    yaw_sigma_deg: float | None
+    position_sigma_m: float
+    yaw_sigma_deg: float
 
 
 def board_transform(x_m: float, y_m: float, yaw_deg: float, z_m: float = 0.0) -> np.ndarray:
-    """(4, 4) ``T_base_board`` of a board lying face up at ``(x_m, y_m, z_m)``, turned ``yaw_deg``."""
+    """(4, 4) ``T_base_board`` of a board face up at ``(x_m, y_m, z_m)``, turned ``yaw_deg``."""
     yaw = np.radians(yaw_deg)
     R = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0, 0, 1.0]])
     return compose_transform(R, np.array([x_m, y_m, z_m]))
@@ -161,14 +162,16 @@ def read_capture_set(folder: Path, position_sigma_m: float | None = None,
     doc = _load_yaml(path)
     try:
         geometry = doc["board"]
-        board = Board(int(geometry["inner_corners"]["cols"]), int(geometry["inner_corners"]["rows"]),
-                      float(geometry["square_m"]), float(geometry.get("thickness_m", 0.0)))
+        corners = geometry["inner_corners"]
+        board = Board(int(corners["cols"]), int(corners["rows"]), float(geometry["square_m"]),
+                      float(geometry.get("thickness_m", 0.0)))
         entries = doc["captures"]
         captures = tuple(Capture(str(c["image"]), folder / str(c["image"]), float(c["x_m"]),
                                  float(c["y_m"]), float(c["yaw_deg"])) for c in entries)
         measurement = doc.get("measurement") or {}
-        position_sigma_m = float(measurement.get("position_sigma_m", position_sigma_m))
-        yaw_sigma_deg = float(measurement.get("yaw_sigma_deg", yaw_sigma_deg))
+        sigmas = [measurement.get(key, default) for key, default in
+                  (("position_sigma_m", position_sigma_m), ("yaw_sigma_deg", yaw_sigma_deg))]
+        position_sigma_m, yaw_sigma_deg = (None if v is None else float(v) for v in sigmas)
         info = folder / str(doc.get("camera_info", "camera_info.yaml"))
     except (KeyError, TypeError, ValueError, AttributeError) as err:
         raise CalibrationError(f"{path}: malformed ({type(err).__name__}: {err}); it needs board "
@@ -176,8 +179,18 @@ def read_capture_set(folder: Path, position_sigma_m: float | None = None,
                                "[{image, x_m, y_m, yaw_deg}]") from err
     if board.cols < 2 or board.rows < 2 or not board.square_m > 0:
         raise CalibrationError(f"{path}: a board needs >= 2 x 2 inner corners and square_m > 0")
+    if (board.cols + board.rows) % 2 == 0:
+        # a 180° turn maps such a board onto itself: its pose, hence the tape, would be ambiguous
+        raise CalibrationError(f"{path}: a {board.cols} x {board.rows} board looks the same turned "
+                               "by 180°; use inner-corner counts of which one is odd, one even")
     if not captures:
         raise CalibrationError(f"{path}: lists no captures")
+    if position_sigma_m is None or yaw_sigma_deg is None:
+        raise CalibrationError(f"{path} states no tape accuracy (measurement: "
+                               "{position_sigma_m, yaw_sigma_deg}) and none was given")
+    if not (position_sigma_m > 0 and yaw_sigma_deg > 0):
+        raise CalibrationError(f"{path}: tape accuracy must be > 0, got {position_sigma_m} m, "
+                               f"{yaw_sigma_deg} deg")
     return CaptureSet(folder, board, read_camera_info(info), captures, position_sigma_m,
                       yaw_sigma_deg)
 
@@ -343,13 +356,15 @@ class BoardView:
     corners_px: np.ndarray            # (N, 2) pixels, board numbering
     T_cam_board: np.ndarray           # (4, 4) this board's own PnP pose
     board_rms_px: float               # residual of that pose
-    T_base_cam: np.ndarray = field(default_factory=lambda: np.eye(4))  # (4, 4) with its tape
+    T_base_cam: np.ndarray = field(default_factory=lambda: np.eye(4))  # (4, 4) own pose + tape
     rms_px: float = float("nan")      # residual of the joint model
     correction: tuple[float, float, float] = (0.0, 0.0, 0.0)  # fitted (dx m, dy m, dyaw deg)
 
 
 @dataclass
 class CalibrationResult:
+    """The joint solution, the tape-only cross-check, and what each capture contributed."""
+
     captures: CaptureSet
     T_base_cam: np.ndarray            # (4, 4) joint solution
     T_base_cam_tape: np.ndarray       # (4, 4) one PnP over all boards at their taped placements
@@ -374,16 +389,15 @@ def _board_residuals(theta: np.ndarray, views: list[BoardView], board: Board,
     return np.concatenate(out)
 
 
+MOUNT_KEYS = ("x_m", "y_m", "height_m", "roll_deg", "pitch_deg", "yaw_deg")
+
+
 def _mount_vector(theta6: np.ndarray) -> np.ndarray:
     m = mount_angles(se3_inverse(_transform(theta6[:3], theta6[3:6])))
     return np.array([m[k] for k in MOUNT_KEYS])
 
 
-MOUNT_KEYS = ("x_m", "y_m", "height_m", "roll_deg", "pitch_deg", "yaw_deg")
-
-
-def solve_extrinsics(views: list[BoardView], captures: CaptureSet,
-                     settings: Settings = Settings()) -> CalibrationResult:
+def solve_extrinsics(views: list[BoardView], captures: CaptureSet) -> CalibrationResult:
     """Joint ``T_base_cam`` over all boards (see the module docstring), with formal errors."""
     board, intr = captures.board, captures.intrinsics
     obj = board.corners_board()
@@ -454,7 +468,7 @@ def calibrate(folder: Path, settings: Settings = Settings()) -> CalibrationResul
         T_cam_board, rms = solve_board_pose(corners, board, intr)
         if rms > settings.max_board_rms_px:
             skipped.append({"image": name, "reason": f"board pose residual {rms:.2f} px > "
-                                                     f"max_board_rms_px {settings.max_board_rms_px}"})
+                            f"max_board_rms_px {settings.max_board_rms_px}"})
             continue
         views.append(BoardView(capture, corners, T_cam_board, rms))
     if len(views) < max(1, settings.min_captures):
@@ -462,7 +476,7 @@ def calibrate(folder: Path, settings: Settings = Settings()) -> CalibrationResul
         raise CalibrationError(f"{captures.folder}: {len(views)} usable captures of "
                                f"{len(captures.captures)}, min_captures is "
                                f"{settings.min_captures} ({reasons})")
-    result = solve_extrinsics(views, captures, settings)
+    result = solve_extrinsics(views, captures)
     result.skipped = skipped
     return result
 
@@ -484,7 +498,8 @@ def calibration_document(result: CalibrationResult, source: str) -> dict[str, An
     r = lambda x: round(float(x), 6)  # noqa: E731 - one rounding rule for the whole document
     return {
         "source": source,
-        "T_base_cam": [[r(x) for x in row] for row in result.T_base_cam],
+        # full precision: rounding would leave the rotation visibly non-orthonormal
+        "T_base_cam": [[float(x) for x in row] for row in result.T_base_cam],
         "frames": {"parent": "base_link (REP 103, on the ground plane)",
                    "child": "camera optical frame (z forward, x right, y down)",
                    "meaning": "p_base = T_base_cam @ p_cam"},
@@ -495,7 +510,7 @@ def calibration_document(result: CalibrationResult, source: str) -> dict[str, An
                   "along the optical axis and z up; height_m = camera centre above the ground",
         "intrinsics": {"camera_name": intr.name, "image_width": intr.width,
                        "image_height": intr.height,
-                       "camera_matrix": [[r(x) for x in row] for row in intr.K],
+                       "camera_matrix": [[float(x) for x in row] for row in intr.K],
                        "distortion_model": intr.distortion_model,
                        "distortion_coefficients": [r(x) for x in intr.D]},
         "reprojection_rms_px": {"overall": r(np.sqrt(np.mean(squared))),
@@ -516,6 +531,7 @@ def write_calibration(result: CalibrationResult, path: Path, source: str) -> Pat
     """Write :func:`calibration_document` as YAML to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump(calibration_document(result, source), sort_keys=False),
-                    encoding="utf-8")
+    text = yaml.safe_dump(calibration_document(result, source), sort_keys=False,
+                          default_flow_style=None, width=100)
+    path.write_text(text, encoding="utf-8")
     return path

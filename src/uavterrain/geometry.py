@@ -1,10 +1,10 @@
 """Rigid transforms, pinhole projection and plane homographies (kornia-style verb_noun functions).
 
-Conventions (DESIGN.md): a transform ``T_a_b`` (4, 4) maps points from frame ``b`` into frame ``a``
-(``p_a = T_a_b @ p_b``); body frames are x forward, y left, z up; camera optical frames are z forward,
-x right, y down; pixel centres sit at integer coordinates (OpenCV), so the pixel ``(u, v)`` covers
-``[u - 0.5, u + 0.5] x [v - 0.5, v + 0.5]``. Rotations from roll, pitch, yaw are ``Rz·Ry·Rx``
-(REP 103: a positive pitch lowers the nose of a z-up body).
+Conventions (DESIGN.md): a transform ``T_a_b`` (4, 4) maps points from frame ``b`` into frame
+``a`` (``p_a = T_a_b @ p_b``); body frames are x forward, y left, z up; camera optical frames are
+z forward, x right, y down; pixel centres sit at integer coordinates (OpenCV), so the pixel
+``(u, v)`` covers ``[u - 0.5, u + 0.5] x [v - 0.5, v + 0.5]``. Rotations from roll, pitch, yaw
+are ``Rz·Ry·Rx`` (REP 103: a positive pitch lowers the nose of a z-up body).
 """
 
 from __future__ import annotations
@@ -70,8 +70,10 @@ def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 
 def rpy_from_rotation(R: np.ndarray) -> np.ndarray:
-    """(3,) ``(roll, pitch, yaw)`` radians of a (3, 3) rotation; inverse of :func:`rotation_from_rpy`
-    for ``|pitch| < pi/2``."""
+    """(3,) ``(roll, pitch, yaw)`` radians of a (3, 3) rotation.
+
+    Inverse of :func:`rotation_from_rpy` for ``|pitch| < pi/2``.
+    """
     R = _as_matrix(R, (3, 3), "R")
     pitch = -np.arcsin(np.clip(R[2, 0], -1.0, 1.0))
     return np.array([np.arctan2(R[2, 1], R[2, 2]), pitch, np.arctan2(R[1, 0], R[0, 0])])

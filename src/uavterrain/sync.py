@@ -51,6 +51,13 @@ METHOD = ("aruco marker track in a ground-registered frame (ORB+MAGSAC homograph
           "height-corrected; similarity-aligned to the RTK track over the offset")
 #: offsets closer than this to the best one belong to its basin, not to a rival minimum
 BASIN_S = 3.0
+#: camera height assumed until the marker's perimeter gives one (Mavic flights: ~10 m), m
+NOMINAL_ALTITUDE_M = 10.0
+#: fewest frames of a piece of track that gets its own similarity
+MIN_PIECE_FRAMES = 4
+#: residual scales assumed before a fit measures them, and the least they may become
+PRIOR_SIGMA = {"track": 0.05, "heading": math.radians(1.5)}
+SIGMA_FLOOR = {"track": 0.01, "heading": math.radians(0.3)}
 #: the coarse search fits at most this many frames per candidate (evenly spread)
 COARSE_MAX_FRAMES = 400
 
@@ -72,21 +79,25 @@ class SyncConfig:
     max_features: int             # ORB features per frame
     min_inliers: int              # a registration with fewer homography inliers fails
     keyframe_overlap: float       # a new keyframe when less of the old one stays in view
+    ransac_threshold_m: float     # homography inlier threshold, as a ground distance
+    window_s: float               # each window of the track gets its own similarity
     coarse_step_s: float          # grid step of the coarse offset search
     min_speed_mps: float          # marker speed above which a frame counts as moving
     min_motion_overlap: float     # share of the moving frames an offset must keep in the RTK span
     min_frames: int               # fewest aligned frames for an estimate
-    max_residual_m: float         # an aligned track RMS above this fails
-    max_scale_error: float        # |fitted scale − 1| above this fails (marker scale is wrong)
-    max_ambiguity: float          # best / second-best basin RMS above this fails
+    max_residual_m: float         # a track channel whose RMS is above this is left out
+    max_heading_residual_deg: float  # likewise for the heading channel
+    max_stderr_s: float           # an estimate less certain than this fails
+    max_ambiguity: float          # best / second-best basin cost above this fails
 
     @classmethod
     def from_params(cls, section: Mapping[str, Any]) -> SyncConfig:
         groups = {"marker": ("dictionary", "id", "side_m", "height_m", "upsample"),
                   "registration": ("mask_radius_m", "max_features", "min_inliers",
-                                   "keyframe_overlap"),
-                  "offset": ("coarse_step_s", "min_speed_mps", "min_motion_overlap",
-                             "min_frames", "max_residual_m", "max_scale_error", "max_ambiguity")}
+                                   "keyframe_overlap", "ransac_threshold_m"),
+                  "offset": ("window_s", "coarse_step_s", "min_speed_mps", "min_motion_overlap",
+                             "min_frames", "max_residual_m", "max_heading_residual_deg", "max_stderr_s",
+                             "max_ambiguity")}
         values: dict[str, Any] = {}
         for group, keys in groups.items():
             part = section.get(group) if isinstance(section, Mapping) else None
@@ -187,84 +198,103 @@ def marker_perimeter_px(corners: np.ndarray) -> float:
 
 
 @dataclass
-class _Keyframe:
+class _Frame:
+    """A registered frame that later frames may be registered onto."""
+
     gray: np.ndarray
+    mask: np.ndarray
     keypoints: tuple
     descriptors: np.ndarray | None
-    corners: np.ndarray           # (K, 1, 2) float32 Shi–Tomasi corners off the robot
-    H_ref_key: np.ndarray         # (3, 3) keyframe pixels -> segment reference pixels
+    H_ref: np.ndarray                 # (3, 3) this frame's pixels -> segment reference pixels
+    corners: np.ndarray | None = None  # (K, 1, 2) float32 Shi–Tomasi corners, made on demand
+
+    def lk_corners(self) -> np.ndarray:
+        if self.corners is None:
+            found = cv2.goodFeaturesToTrack(self.gray, 500, 0.01, 7, mask=self.mask)
+            self.corners = np.zeros((0, 1, 2), np.float32) if found is None else found
+        return self.corners
 
 
 class GroundRegistration:
-    """Homographies of successive frames onto one ground-fixed reference, through keyframes."""
+    """Homographies of successive frames onto one ground-fixed reference, through keyframes.
+
+    A frame is registered onto the current keyframe, else onto the previous frame (closer, so
+    more overlap and less parallax); when neither works a new segment starts. ``add`` takes the
+    robot mask (0 on the robot) and the RANSAC threshold in pixels.
+    """
 
     def __init__(self, config: SyncConfig) -> None:
         self.config = config
         self.orb = cv2.ORB_create(nfeatures=config.max_features, fastThreshold=10)
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
-        self.key: _Keyframe | None = None
+        self.key: _Frame | None = None
+        self.prev: _Frame | None = None
         self.segment = -1
 
-    def _keyframe(self, gray: np.ndarray, mask: np.ndarray, H_ref: np.ndarray) -> _Keyframe:
-        keypoints, descriptors = self.orb.detectAndCompute(gray, mask)
-        corners = cv2.goodFeaturesToTrack(gray, 500, 0.01, 7, mask=mask)
-        return _Keyframe(gray, keypoints, descriptors,
-                         np.zeros((0, 1, 2), np.float32) if corners is None else corners, H_ref)
-
-    def _match(self, gray: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
-        """(3, 3) frame -> keyframe homography from ORB matches, or None."""
-        keypoints, descriptors = self.orb.detectAndCompute(gray, mask)
-        key = self.key
-        if descriptors is None or key.descriptors is None or len(keypoints) < 2:
+    def _match(self, frame: _Frame, onto: _Frame, threshold_px: float) -> np.ndarray | None:
+        """(3, 3) frame -> ``onto`` homography from ORB matches, or None."""
+        if frame.descriptors is None or onto.descriptors is None or len(frame.keypoints) < 2:
             return None
-        pairs = self.matcher.knnMatch(descriptors, key.descriptors, k=2)
+        pairs = self.matcher.knnMatch(frame.descriptors, onto.descriptors, k=2)
         good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < 0.8 * p[1].distance]
         if len(good) < self.config.min_inliers:
             return None
-        src = np.float32([keypoints[m.queryIdx].pt for m in good])
-        dst = np.float32([key.keypoints[m.trainIdx].pt for m in good])
-        H, inliers = cv2.findHomography(src, dst, cv2.USAC_MAGSAC, 2.0)
+        src = np.float32([frame.keypoints[m.queryIdx].pt for m in good])
+        dst = np.float32([onto.keypoints[m.trainIdx].pt for m in good])
+        H, inliers = cv2.findHomography(src, dst, cv2.USAC_MAGSAC, threshold_px)
         if H is None or int(inliers.sum()) < self.config.min_inliers:
             return None
         return H
 
-    def _refine(self, gray: np.ndarray, mask: np.ndarray, H: np.ndarray) -> np.ndarray:
-        """Sub-pixel refinement: keyframe corners tracked by LK from their predicted places."""
-        key = self.key
-        if len(key.corners) < self.config.min_inliers:
+    def _refine(self, frame: _Frame, onto: _Frame, H: np.ndarray,
+                threshold_px: float) -> np.ndarray:
+        """Sub-pixel refinement: ``onto``'s corners tracked by LK from their predicted places."""
+        corners = onto.lk_corners()
+        if len(corners) < self.config.min_inliers:
             return H
-        guess = cv2.perspectiveTransform(key.corners, np.linalg.inv(H)).astype(np.float32)
+        guess = cv2.perspectiveTransform(corners, np.linalg.inv(H)).astype(np.float32)
         tracked, status, _ = cv2.calcOpticalFlowPyrLK(
-            key.gray, gray, key.corners, guess.copy(), winSize=(15, 15), maxLevel=2,
+            onto.gray, frame.gray, corners, guess.copy(), winSize=(15, 15), maxLevel=2,
             flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-        ok = status.ravel() == 1
         xy = np.rint(tracked.reshape(-1, 2)).astype(int)
-        inside = ((xy[:, 0] >= 0) & (xy[:, 0] < gray.shape[1]) & (xy[:, 1] >= 0)
-                  & (xy[:, 1] < gray.shape[0]))
-        ok &= inside
-        ok[inside] &= mask[xy[inside, 1], xy[inside, 0]] > 0
+        h, w = frame.gray.shape
+        ok = ((status.ravel() == 1) & (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0)
+              & (xy[:, 1] < h))
+        ok[ok] = frame.mask[xy[ok, 1], xy[ok, 0]] > 0
         if ok.sum() < self.config.min_inliers:
             return H
-        refined, inliers = cv2.findHomography(tracked[ok], key.corners[ok], cv2.USAC_MAGSAC, 1.0)
-        if refined is None or int(inliers.sum()) < self.config.min_inliers:
+        refined, inliers = cv2.findHomography(tracked[ok], corners[ok], cv2.USAC_MAGSAC,
+                                              threshold_px / 2)
+        # where LK mostly fails (3-D canopy, parallax) the ORB estimate is the better one
+        if refined is None or int(inliers.sum()) < max(self.config.min_inliers, ok.sum() / 2):
             return H
         return refined
 
-    def add(self, gray: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, int]:
+    def add(self, gray: np.ndarray, mask: np.ndarray, threshold_px: float) -> tuple[np.ndarray, int]:
         """(3, 3) frame -> reference homography of the next frame, and its segment number."""
-        H = self._match(gray, mask) if self.key is not None else None
-        if H is None:
+        keypoints, descriptors = self.orb.detectAndCompute(gray, mask)
+        frame = _Frame(gray, mask, keypoints, descriptors, np.eye(3))
+        onto, H = None, None
+        candidates = [self.key] if self.prev is self.key else [self.key, self.prev]
+        for candidate in (c for c in candidates if c is not None):
+            H = self._match(frame, candidate, threshold_px)
+            if H is not None:
+                onto = candidate
+                break
+        if onto is None:
             self.segment += 1
-            self.key = self._keyframe(gray, mask, np.eye(3))
-            return np.eye(3), self.segment
-        H = self._refine(gray, mask, H)
-        H_ref = self.key.H_ref_key @ H
+            self.key = self.prev = frame
+            return frame.H_ref, self.segment
+        H = self._refine(frame, onto, H, threshold_px)
+        H_ref = onto.H_ref @ H
+        frame.H_ref = H_ref / H_ref[2, 2]
         h, w = gray.shape
         centre = cv2.perspectiveTransform(np.float32([[[w / 2, h / 2]]]), H)[0, 0]
         overlap = (1 - abs(centre[0] - w / 2) / w) * (1 - abs(centre[1] - h / 2) / h)
-        if overlap < self.config.keyframe_overlap:
-            self.key = self._keyframe(gray, mask, H_ref)
-        return H_ref / H_ref[2, 2], self.segment
+        if overlap < self.config.keyframe_overlap or onto is not self.key:
+            self.key = frame
+        self.prev = frame
+        return frame.H_ref, self.segment
 
 
 @dataclass
@@ -276,6 +306,11 @@ class MarkerTrack:
     xy_m: np.ndarray          # (N, 2) marker ground position per segment frame (NaN: none)
     segment: np.ndarray       # (N,) registration segment of each frame
     altitude_m: np.ndarray    # (N,) camera height above the ground under the marker (NaN)
+
+    @property
+    def angle_rad(self) -> np.ndarray:
+        """(N,) marker direction in the image (ENU-handed), NaN where not detected."""
+        return marker_angle_rad(self.corners_px)
 
     @property
     def detected(self) -> np.ndarray:
@@ -299,35 +334,33 @@ def track_marker(video: DroneVideo, config: SyncConfig, progress: bool = False) 
     registration = GroundRegistration(config)
     f = float(np.sqrt(video.camera_matrix[0, 0] * video.camera_matrix[1, 1]))
     principal = video.camera_matrix[:2, 2]
-    corners, ref_px, nadir_px, gsd, segments, altitude = [], [], [], [], [], []
-    last_centre, last_radius = None, None
+    corners, points, gsd, segments, altitude = [], [], [], [], []
+    centre, height = None, NOMINAL_ALTITUDE_M
     for gray in tqdm(iter_gray_frames(video.path), desc=video.path.parent.parent.name,
                      unit="frame", disable=not progress):
         found = detect_marker(gray, detector, config.marker_id, config.upsample)
-        mask = np.full(gray.shape, 255, np.uint8)
         if found is not None:
-            last_centre = found.mean(axis=0)
-            depth = f * 4 * config.marker_side_m / marker_perimeter_px(found)
-            altitude.append(depth + config.marker_height_m)
-            last_radius = config.mask_radius_m * f / altitude[-1]
-        else:
-            altitude.append(np.nan)
-        if last_centre is not None:
+            centre = found.mean(axis=0)
+            height = f * 4 * config.marker_side_m / marker_perimeter_px(found) \
+                + config.marker_height_m
+        mask = np.full(gray.shape, 255, np.uint8)
+        if centre is not None:
             # the robot moves against the ground: its pixels must not vote for the ego-motion
-            cv2.circle(mask, tuple(int(v) for v in np.rint(last_centre)), int(last_radius), 0, -1)
-        H_ref, seg = registration.add(gray, mask)
+            cv2.circle(mask, tuple(int(v) for v in np.rint(centre)),
+                       int(config.mask_radius_m * f / height), 0, -1)
+        H_ref, seg = registration.add(gray, mask, config.ransac_threshold_m * f / height)
         segments.append(seg)
         corners.append(np.full((4, 2), np.nan) if found is None else found)
+        altitude.append(np.nan if found is None else height)
         if found is None:
-            ref_px.append((np.nan, np.nan)), nadir_px.append((np.nan, np.nan)), gsd.append(np.nan)
+            points.append(np.full((2, 2), np.nan)), gsd.append(np.nan)
             continue
-        pts = cv2.perspectiveTransform(np.float64([[found.mean(axis=0), principal]]), H_ref)[0]
-        ref_px.append(pts[0]), nadir_px.append(pts[1])
-        gsd.append(altitude[-1] / f / _local_scale(H_ref, found.mean(axis=0)))
+        points.append(cv2.perspectiveTransform(np.float64([[centre, principal]]), H_ref)[0])
+        gsd.append(height / f / _local_scale(H_ref, centre))
     n = len(corners)
     if n == 0:
         raise SyncError(f"{video.path}: the video has no readable frame")
-    ground, nadir = np.asarray(ref_px, float), np.asarray(nadir_px, float)
+    ground, nadir = np.asarray(points)[:, 0], np.asarray(points)[:, 1]
     altitude_m, segment, gsd_m = np.asarray(altitude), np.asarray(segments), np.asarray(gsd)
     # the marker sits h above the ground: its ground-plane image point lies too far from nadir
     marker_px = nadir + (ground - nadir) * (1 - config.marker_height_m / altitude_m)[:, None]
@@ -339,16 +372,6 @@ def track_marker(video: DroneVideo, config: SyncConfig, progress: bool = False) 
             xy[rows] = np.median(gsd_m[rows]) * marker_px[rows] * [1.0, -1.0]
     t = video.start_time_s + np.arange(n) / video.fps
     return MarkerTrack(t, np.stack(corners), xy, segment, altitude_m)
-
-
-@dataclass
-class AlignmentFit:
-    rms_m: float
-    scale: float              # median over segments of |a| (marker metres -> RTK metres)
-    frames: int
-    residual_m: np.ndarray    # (frames, 2)
-    aligned_m: np.ndarray     # (frames, 2) marker positions mapped into ENU
-    rows: np.ndarray          # (frames,) indices into the track
 
 
 def fit_similarity(src: np.ndarray, dst: np.ndarray) -> tuple[complex, complex]:
@@ -366,30 +389,116 @@ def fit_similarity(src: np.ndarray, dst: np.ndarray) -> tuple[complex, complex]:
     return complex(a), complex(mu_d - a * mu_s)
 
 
-def align_tracks(offset_s: float, track: MarkerTrack, rtk_t: np.ndarray, rtk_xy: np.ndarray,
-                 rows: np.ndarray | None = None) -> AlignmentFit:
-    """The marker track at ``t_drone + offset_s`` fitted onto the RTK track, one similarity per
-    segment. ``rows``: frames to use (default: every located frame within the RTK span)."""
-    t = track.t_drone + offset_s
-    if rows is None:
-        rows = np.flatnonzero(np.isfinite(track.xy_m[:, 0]) & (t >= rtk_t[0]) & (t <= rtk_t[-1]))
-    z_rtk = np.interp(t[rows], rtk_t, rtk_xy[:, 0]) + 1j * np.interp(t[rows], rtk_t, rtk_xy[:, 1])
-    z_marker = track.xy_m[rows, 0] + 1j * track.xy_m[rows, 1]
-    aligned = np.full(len(rows), np.nan + 0j)
+def yaw_from_gyro(t_s: np.ndarray, wz_radps: np.ndarray) -> np.ndarray:
+    """(N,) rad: the robot's heading change since ``t_s[0]``, the integral of the z rate.
+
+    The gyro's bias makes it drift slowly (~0.1 rad in 100 s); each piece of track gets its own
+    constant, which absorbs that.
+    """
+    t, w = np.asarray(t_s, np.float64), np.asarray(wz_radps, np.float64)
+    return np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(t))])
+
+
+def marker_angle_rad(corners_px: np.ndarray) -> np.ndarray:
+    """(N,) rad: direction of the marker's first edge in the image, y flipped (ENU-handed).
+
+    ``corners_px`` (N, 4, 2) in ArUco order; the two parallel edges are averaged. It equals the
+    robot's heading minus the drone's, plus a constant (how the marker was glued on).
+    """
+    c = np.asarray(corners_px, np.float64)
+    d = (c[:, 1] - c[:, 0]) + (c[:, 2] - c[:, 3])
+    return np.arctan2(-d[:, 1], d[:, 0])
+
+
+@dataclass(frozen=True)
+class RobotMotion:
+    """What the drone's track is aligned with, in the robot clock."""
+
+    rtk_t: np.ndarray     # (M,) s
+    rtk_xy: np.ndarray    # (M, 2) ENU m
+    yaw_t: np.ndarray     # (K,) s, IMU stamps
+    yaw_rad: np.ndarray   # (K,) heading change integrated from the gyro
+
+
+@dataclass
+class ChannelFit:
+    """One kind of evidence aligned at one offset: ``track`` (m) or ``heading`` (rad)."""
+
+    name: str
+    rows: np.ndarray        # (n,) frames used
+    residual: np.ndarray    # (n, 2) m or (n, 1) rad
+    model: np.ndarray       # (n, 2) track mapped into ENU, or (n, 1) heading + piece constant
+    scale: float = math.nan  # track: fitted similarity scale (1: the marker's metres are right)
+    pieces: int = 0
+
+    @property
+    def rms(self) -> float:
+        return float(np.sqrt(np.mean(np.sum(self.residual**2, axis=1)))) if len(self.rows) \
+            else math.inf
+
+    @property
+    def sse(self) -> float:
+        return float(np.sum(self.residual**2))
+
+
+def track_pieces(track: MarkerTrack, window_s: float) -> np.ndarray:
+    """(N,) piece id of each frame: its registration segment cut into windows of ~``window_s``.
+
+    Each piece gets its own similarity (and heading constant), which absorbs what builds up
+    slowly: registration drift, the scale changing with the ground height under a monocular
+    camera, the drone's yaw drift, the gyro's bias.
+    """
+    t = track.t_drone - track.t_drone[0]
+    span = max(float(t[-1]), 1e-9)
+    count = max(1, int(round(span / window_s)))
+    window = np.minimum((t / span * count).astype(int), count - 1)
+    return track.segment * count + window
+
+
+def _piece_groups(pieces: np.ndarray) -> Iterator[np.ndarray]:
+    for p in np.unique(pieces):
+        part = pieces == p
+        if part.sum() >= MIN_PIECE_FRAMES:
+            yield part  # fewer frames fit a piece's own model too easily: they only hide misfit
+
+
+def fit_track(offset_s: float, track: MarkerTrack, motion: RobotMotion, rows: np.ndarray,
+              pieces: np.ndarray) -> ChannelFit:
+    """Marker track at ``t_drone + offset_s`` onto the RTK track, one similarity per piece."""
+    t = track.t_drone[rows] + offset_s
+    z_rtk = (np.interp(t, motion.rtk_t, motion.rtk_xy[:, 0])
+             + 1j * np.interp(t, motion.rtk_t, motion.rtk_xy[:, 1]))
+    z = track.xy_m[rows, 0] + 1j * track.xy_m[rows, 1]
+    model = np.full(len(rows), np.nan + 0j)
     scales = []
-    for s in np.unique(track.segment[rows]):
-        part = track.segment[rows] == s
-        if part.sum() < 3:
-            continue  # a similarity fits any two points: they would only shrink the residual
-        a, b = fit_similarity(z_marker[part], z_rtk[part])
-        aligned[part] = a * z_marker[part] + b
-        scales.append(abs(a))
-    keep = np.isfinite(aligned)
-    res = (z_rtk - aligned)[keep]
-    rms = float(np.sqrt(np.mean(np.abs(res) ** 2))) if keep.any() else math.inf
-    return AlignmentFit(rms, float(np.median(scales)) if scales else math.nan, int(keep.sum()),
-                        np.column_stack([res.real, res.imag]),
-                        np.column_stack([aligned[keep].real, aligned[keep].imag]), rows[keep])
+    for part in _piece_groups(pieces[rows]):
+        a, b = fit_similarity(z[part], z_rtk[part])
+        model[part] = a * z[part] + b
+        if np.std(z_rtk[part]) > 1.0:
+            scales.append(abs(a))  # a piece where the robot stands still says nothing of scale
+    keep = np.isfinite(model)
+    res = z_rtk[keep] - model[keep]
+    return ChannelFit("track", rows[keep], np.column_stack([res.real, res.imag]),
+                      np.column_stack([model[keep].real, model[keep].imag]),
+                      float(np.median(scales)) if scales else math.nan,
+                      len(np.unique(pieces[rows[keep]])))
+
+
+def fit_heading(offset_s: float, track: MarkerTrack, motion: RobotMotion, rows: np.ndarray,
+                pieces: np.ndarray) -> ChannelFit:
+    """Marker angle against the gyro heading at ``t_drone + offset_s``, a constant per piece."""
+    gap = track.angle_rad[rows] - np.interp(track.t_drone[rows] + offset_s, motion.yaw_t,
+                                            motion.yaw_rad)
+    res = np.full(len(rows), np.nan)
+    for part in _piece_groups(pieces[rows]):
+        res[part] = np.angle(np.exp(1j * (gap[part] - np.angle(np.exp(1j * gap[part]).sum()))))
+    keep = np.isfinite(res)
+    return ChannelFit("heading", rows[keep], res[keep, None],
+                      (track.angle_rad[rows] - res)[keep, None], pieces=len(
+                          np.unique(pieces[rows[keep]])))
+
+
+CHANNELS = {"track": fit_track, "heading": fit_heading}
 
 
 def moving_frames(track: MarkerTrack, min_speed_mps: float) -> np.ndarray:
@@ -409,109 +518,168 @@ def moving_frames(track: MarkerTrack, min_speed_mps: float) -> np.ndarray:
         speed[has] = (np.linalg.norm(xy[ahead[has]] - xy[has], axis=1)
                       / (t[ahead[has]] - t[has]))
         fast = speed > min_speed_mps
-        # a step is motion for both of its ends
-        moving[rows[fast]] = True
+        moving[rows[fast]] = True  # a step is motion for both of its ends
         moving[rows[ahead[has & fast]]] = True
     return moving
+
+
+def _channel_rows(name: str, track: MarkerTrack, motion: RobotMotion, offset: float,
+                  margin: float = 0.0) -> np.ndarray:
+    t = track.t_drone + offset
+    span = motion.rtk_t if name == "track" else motion.yaw_t
+    usable = np.isfinite(track.xy_m[:, 0]) if name == "track" else track.detected
+    return np.flatnonzero(usable & (t >= span[0] + margin) & (t <= span[-1] - margin))
 
 
 @dataclass
 class OffsetEstimate:
     offset_s: float             # t_robot = t_drone + offset_s
     stderr_s: float             # from the cost curvature, inflated for correlated residuals
-    residual_m: float           # RMS of the aligned track
-    frames_used: int
+    channels: dict[str, ChannelFit]
+    sigma: dict[str, float]     # residual scale of each channel used (m, rad)
+    alone_s: dict[str, tuple[float, float]]  # each channel's own (offset, stderr)
+    dropped: dict[str, str]     # channel -> why it was left out
     outliers: int               # frames dropped as outliers before the final fit
-    scale: float                # fitted similarity scale (1: the marker's metres are right)
-    ambiguity: float            # best RMS / best RMS outside the minimum's basin
+    ambiguity: float            # best coarse cost / best outside the minimum's basin
     grid_s: np.ndarray          # (G,) coarse candidate offsets
-    grid_rms_m: np.ndarray      # (G,) their RMS (NaN: not a valid candidate)
-    fit: AlignmentFit
+    grid_cost: np.ndarray       # (G,) their normalised RMS (NaN: not a valid candidate)
+
+    @property
+    def frames_used(self) -> int:
+        return len(set().union(*(set(c.rows.tolist()) for c in self.channels.values())))
+
+    @property
+    def residual_m(self) -> float:
+        return self.channels["track"].rms if "track" in self.channels else math.nan
 
 
-def _sse(offset_s: float, track: MarkerTrack, rtk_t: np.ndarray, rtk_xy: np.ndarray,
-         rows: np.ndarray) -> float:
-    fit = align_tracks(offset_s, track, rtk_t, rtk_xy, rows)
-    return float(np.sum(fit.residual_m ** 2)) if fit.frames else math.inf
+class _Objective:
+    """Σ over channels of SSE / σ², at fixed frames per channel."""
+
+    def __init__(self, track: MarkerTrack, motion: RobotMotion, pieces: np.ndarray,
+                 rows: Mapping[str, np.ndarray], sigma: Mapping[str, float]) -> None:
+        self.track, self.motion, self.pieces = track, motion, pieces
+        self.rows, self.sigma = dict(rows), dict(sigma)
+
+    def fits(self, offset: float) -> dict[str, ChannelFit]:
+        return {c: CHANNELS[c](offset, self.track, self.motion, r, self.pieces)
+                for c, r in self.rows.items()}
+
+    def __call__(self, offset: float) -> float:
+        return sum(f.sse / self.sigma[c] ** 2 for c, f in self.fits(offset).items())
+
+    def minimise(self, centre: float, half_width: float) -> float:
+        # over the step from ``centre``: Brent's tolerance is relative to |x|, and clock
+        # offsets can be ~1e9 s
+        result = optimize.minimize_scalar(lambda d: self(centre + d), method="bounded",
+                                          bounds=(-half_width, half_width),
+                                          options={"xatol": 1e-5})
+        return float(centre + result.x)
+
+    def stderr(self, offset: float, h: float = 0.02) -> float:
+        """Gauss–Newton: var = 2 / J'' with unit-variance residuals, each channel's share of
+        J'' shrunk for its correlated neighbours (registration drift, RTK multipath)."""
+        information = 0.0
+        for channel, rows in self.rows.items():
+            one = _Objective(self.track, self.motion, self.pieces, {channel: rows}, self.sigma)
+            curvature = (one(offset + h) + one(offset - h) - 2 * one(offset)) / h**2
+            r = one.fits(offset)[channel].residual
+            r = r - r.mean(axis=0)
+            lag1 = float(np.sum(r[1:] * r[:-1]) / max(np.sum(r * r), 1e-300)) if len(r) > 3 else 0
+            information += max(curvature, 0.0) * (1 - lag1) / (1 + lag1) if 0 < lag1 < 1 \
+                else max(curvature, 0.0)
+        return math.sqrt(2 / information) if information > 0 else math.inf
 
 
-def estimate_offset(track: MarkerTrack, rtk_t: np.ndarray, rtk_xy: np.ndarray,
-                    config: SyncConfig) -> OffsetEstimate:
-    """The clock offset aligning the marker track with the RTK track (``rtk_t`` (M,) s robot
-    clock, ``rtk_xy`` (M, 2) ENU m); raises :class:`SyncError` when nothing can be estimated."""
-    located = np.isfinite(track.xy_m[:, 0])
+def _coarse_search(track: MarkerTrack, motion: RobotMotion, config: SyncConfig,
+                   moving: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(G,) candidate offsets and (G,) their normalised RMS (NaN where not valid).
+
+    Whole registration segments, not windows: a short window alone can fit a wrong offset.
+    """
+    located = np.flatnonzero(track.detected)
+    t_loc = track.t_drone[located]
+    step = config.coarse_step_s
+    grid = motion.rtk_t[0] - t_loc[-1] + step * np.arange(
+        int(np.ceil((np.ptp(motion.rtk_t) + np.ptp(t_loc)) / step)) + 1)
+    thin = np.zeros(track.frames_total, bool)
+    thin[located[np.linspace(0, len(located) - 1,
+                             min(len(located), COARSE_MAX_FRAMES)).astype(int)]] = True
+    cost = np.full(len(grid), np.nan)
+    for i, offset in enumerate(grid):
+        t = track.t_drone + offset
+        inside = (t >= motion.rtk_t[0]) & (t <= motion.rtk_t[-1])
+        if (inside & moving).sum() < config.min_motion_overlap * moving.sum():
+            continue
+        rows = {c: r[thin[r]] for c in CHANNELS
+                if len(r := _channel_rows(c, track, motion, offset)) >= config.min_frames}
+        fits = _Objective(track, motion, track.segment, rows, PRIOR_SIGMA).fits(offset)
+        n = sum(f.residual.size for f in fits.values())
+        if n:
+            cost[i] = math.sqrt(sum(f.sse / PRIOR_SIGMA[c] ** 2 for c, f in fits.items()) / n)
+    return grid, cost
+
+
+def estimate_offset(track: MarkerTrack, motion: RobotMotion, config: SyncConfig) -> OffsetEstimate:
+    """The clock offset aligning the marker with the robot's motion; raises :class:`SyncError`
+    when nothing can be estimated (see the module docstring)."""
     moving = moving_frames(track, config.min_speed_mps)
-    if located.sum() < config.min_frames:
-        raise SyncError(f"the marker is located in {located.sum()} of {track.frames_total} frames "
-                        f"(at least {config.min_frames} needed)")
+    if track.detected.sum() < config.min_frames:
+        raise SyncError(f"the marker is detected in {track.detected.sum()} of "
+                        f"{track.frames_total} frames (at least {config.min_frames} needed)")
     if not moving.any():
         raise SyncError(f"the marker never moves faster than {config.min_speed_mps} m/s: no "
                         "motion to align")
-    t_loc = track.t_drone[located]
-    step = config.coarse_step_s
-    grid = np.arange(rtk_t[0] - t_loc[-1], rtk_t[-1] - t_loc[0] + step, step)
-    thin = np.flatnonzero(located)
-    thin = thin[np.linspace(0, len(thin) - 1, min(len(thin), COARSE_MAX_FRAMES)).astype(int)]
-    rms = np.full(len(grid), np.nan)
-    for i, offset in enumerate(grid):
-        t = track.t_drone + offset
-        inside = (t >= rtk_t[0]) & (t <= rtk_t[-1])
-        if (inside & moving).sum() < config.min_motion_overlap * moving.sum():
-            continue
-        rows = thin[inside[thin]]
-        if len(rows) >= min(config.min_frames, len(thin)):
-            rms[i] = align_tracks(offset, track, rtk_t, rtk_xy, rows).rms_m
-    if not np.isfinite(rms).any():
+    grid, cost = _coarse_search(track, motion, config, moving)
+    valid = np.flatnonzero(np.isfinite(cost))
+    if not len(valid):
         raise SyncError(f"no offset keeps {config.min_motion_overlap:.0%} of the marker's motion "
-                        f"inside the RTK recording ({rtk_t[-1] - rtk_t[0]:.1f} s of fixes, "
-                        f"{t_loc[-1] - t_loc[0]:.1f} s of video)")
-    best = int(np.nanargmin(rms))
-    valid = np.flatnonzero(np.isfinite(rms))
+                        f"inside the RTK recording ({np.ptp(motion.rtk_t):.1f} s of fixes, "
+                        f"{np.ptp(track.t_drone[track.detected]):.1f} s of tracked video)")
+    best = int(np.nanargmin(cost))
     if best in (valid[0], valid[-1]):
         raise SyncError(f"the best offset {grid[best]:.2f} s lies at the edge of the searchable "
                         f"range [{grid[valid[0]]:.2f}, {grid[valid[-1]]:.2f}] s")
-    rivals = np.isfinite(rms) & (np.abs(grid - grid[best]) > BASIN_S)
-    ambiguity = float(rms[best] / np.nanmin(rms[rivals])) if rivals.any() else 0.0
+    rivals = np.isfinite(cost) & (np.abs(grid - grid[best]) > BASIN_S)
+    ambiguity = float(cost[best] / np.nanmin(cost[rivals])) if rivals.any() else 0.0
 
-    margin = 2 * step
-    t = track.t_drone + grid[best]
-    rows = np.flatnonzero(located & (t >= rtk_t[0] + margin) & (t <= rtk_t[-1] - margin))
-    outliers = 0
-    for _ in range(2):
-        # minimise over the step from the coarse best: Brent's tolerance is relative to |x|,
-        # and offsets between clocks can be ~1e9 s
-        result = optimize.minimize_scalar(
-            lambda d: _sse(grid[best] + d, track, rtk_t, rtk_xy, rows),
-            bounds=(-margin, margin), method="bounded", options={"xatol": 1e-5})
-        offset = float(grid[best] + result.x)
-        fit = align_tracks(offset, track, rtk_t, rtk_xy, rows)
-        distance = np.linalg.norm(fit.residual_m, axis=1)
-        # a false detection or a slipped registration: far outside the residual's spread
-        bad = distance > max(4.0 * np.median(distance), 0.05)
-        if not bad.any():
+    pieces, margin = track_pieces(track, config.window_s), 2 * config.coarse_step_s
+    rows = {c: _channel_rows(c, track, motion, grid[best], margin) for c in CHANNELS}
+    rows = {c: r for c, r in rows.items() if len(r) >= config.min_frames}
+    objective = _Objective(track, motion, pieces, rows, PRIOR_SIGMA)
+    limits = {"track": config.max_residual_m, "heading": math.radians(config.max_heading_residual_deg)}
+    dropped: dict[str, str] = {c: f"fewer than {config.min_frames} frames" for c in CHANNELS
+                               if c not in rows}
+    outliers, offset = 0, grid[best]
+    for _ in range(4):
+        offset = objective.minimise(grid[best], margin)
+        fits, changed = objective.fits(offset), False
+        for c, fit in fits.items():
+            dof = fit.residual.size - (4 if c == "track" else 1) * fit.pieces
+            objective.sigma[c] = max(fit.rms * math.sqrt(fit.residual.size / max(dof, 1)),
+                                     SIGMA_FLOOR[c])
+            # a false detection or a slipped registration: far outside the residual's spread
+            distance = np.linalg.norm(fit.residual, axis=1)
+            bad = distance > max(4.0 * np.median(distance), 3 * SIGMA_FLOOR[c])
+            if bad.any():
+                objective.rows[c], changed = fit.rows[~bad], True
+                outliers += int(bad.sum())
+        for c, fit in objective.fits(offset).items():
+            if fit.rms > limits[c] and len(objective.rows) > 1:
+                unit = "m" if c == "track" else "rad"
+                dropped[c] = f"residual {fit.rms:.3g} {unit} above {limits[c]:.3g} {unit}"
+                del objective.rows[c], objective.sigma[c]
+                changed = True
+        if not changed:
             break
-        outliers += int(bad.sum())
-        rows = fit.rows[~bad]
-    fit = align_tracks(offset, track, rtk_t, rtk_xy, rows)
-    return OffsetEstimate(offset, _stderr(offset, track, rtk_t, rtk_xy, fit), fit.rms_m,
-                          fit.frames, outliers, fit.scale, ambiguity, grid, rms, fit)
-
-
-def _stderr(offset: float, track: MarkerTrack, rtk_t: np.ndarray, rtk_xy: np.ndarray,
-            fit: AlignmentFit, h: float = 0.02) -> float:
-    """Gauss–Newton standard error of the offset: var = 2σ² / J'' (J: sum of squares)."""
-    j0, jp, jm = (_sse(offset + d, track, rtk_t, rtk_xy, fit.rows) for d in (0.0, h, -h))
-    curvature = (jp + jm - 2 * j0) / h**2
-    params = 4 * len(np.unique(track.segment[fit.rows])) + 1
-    dof = 2 * fit.frames - params
-    if not curvature > 0 or dof <= 0:
-        return math.inf
-    sigma2 = j0 / dof
-    # neighbouring frames share registration drift and RTK multipath: fewer independent samples
-    r = fit.residual_m
-    rho = np.mean([np.corrcoef(r[:-1, i], r[1:, i])[0, 1] for i in (0, 1)]) if len(r) > 3 else 0.0
-    inflation = math.sqrt((1 + rho) / (1 - rho)) if np.isfinite(rho) and 0 < rho < 1 else 1.0
-    return float(math.sqrt(2 * sigma2 / curvature) * inflation)
+    offset = objective.minimise(grid[best], margin)
+    alone = {}
+    for c, r in objective.rows.items():
+        one = _Objective(track, motion, pieces, {c: r}, objective.sigma)
+        x = one.minimise(grid[best], margin)
+        alone[c] = (x, one.stderr(x))
+    return OffsetEstimate(offset, objective.stderr(offset), objective.fits(offset),
+                          dict(objective.sigma), alone, dropped, outliers, ambiguity, grid, cost)
 
 
 def check_estimate(estimate: OffsetEstimate, config: SyncConfig) -> list[str]:
@@ -520,17 +688,21 @@ def check_estimate(estimate: OffsetEstimate, config: SyncConfig) -> list[str]:
     if estimate.frames_used < config.min_frames:
         problems.append(f"only {estimate.frames_used} frames aligned (at least "
                         f"{config.min_frames} needed)")
-    if not estimate.residual_m <= config.max_residual_m:
-        problems.append(f"aligned track residual {estimate.residual_m:.3f} m exceeds "
-                        f"{config.max_residual_m} m")
-    if not abs(estimate.scale - 1) <= config.max_scale_error:
-        problems.append(f"fitted scale {estimate.scale:.3f} is not within {config.max_scale_error}"
-                        " of the marker's (wrong marker size or intrinsics?)")
+    for c, fit in estimate.channels.items():
+        limit = config.max_residual_m if c == "track" else math.radians(
+            config.max_heading_residual_deg)
+        if fit.rms > limit:
+            problems.append(f"{c} residual {fit.rms:.3g} exceeds {limit:.3g}")
     if estimate.ambiguity > config.max_ambiguity:
-        problems.append(f"ambiguous: another offset {BASIN_S} s or more away fits almost as well "
-                        f"(RMS ratio {estimate.ambiguity:.2f} > {config.max_ambiguity})")
-    if not np.isfinite(estimate.stderr_s):
-        problems.append("the cost has no curvature at its minimum: the offset is not determined")
+        problems.append(f"ambiguous: an offset {BASIN_S} s or more away fits almost as well "
+                        f"(cost ratio {estimate.ambiguity:.2f} > {config.max_ambiguity})")
+    if not estimate.stderr_s <= config.max_stderr_s:
+        problems.append(f"standard error {estimate.stderr_s:.3g} s above {config.max_stderr_s} s")
+    if len(estimate.alone_s) == 2:
+        (a, sa), (b, sb) = estimate.alone_s.values()
+        if abs(a - b) > max(4 * math.hypot(sa, sb), config.max_stderr_s):
+            problems.append(f"track and heading disagree: {a - b:+.3f} s apart "
+                            f"(stderrs {sa:.3f}, {sb:.3f} s)")
     return problems
 
 
@@ -547,33 +719,51 @@ class SessionSync:
     fps: float | None = None
     estimate: OffsetEstimate | None = None
     track: MarkerTrack | None = field(default=None, repr=False)
+    motion: RobotMotion | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
+        """The ``data/sync.yaml`` entry; a failed session has no offset, only its reason."""
         e = self.estimate if self.status == "ok" else None
-        return {
+        entry: dict[str, Any] = {
             "status": self.status,
             "offset_s": None if e is None else round(e.offset_s, 6),
             "stderr_s": None if e is None else round(e.stderr_s, 6),
-            "residual_m": None if e is None else round(e.residual_m, 5),
+            "residual_m": None if e is None or "track" not in e.channels
+            else round(e.residual_m, 5),
+            "residual_heading_deg": None if e is None or "heading" not in e.channels
+            else round(math.degrees(e.channels["heading"].rms), 4),
             "frames_tracked": self.frames_tracked, "frames_total": self.frames_total,
             "frames_used": None if e is None else e.frames_used,
-            "outliers": None if e is None else e.outliers,
-            "scale": None if e is None else round(e.scale, 5),
-            "ambiguity": None if e is None else round(e.ambiguity, 5),
-            "fps": self.fps, "seconds": round(self.seconds, 2),
-            "method": METHOD, "reason": self.reason,
         }
+        if e is not None:
+            entry |= {
+                "outliers": e.outliers,
+                "track_scale": None if "track" not in e.channels
+                else round(e.channels["track"].scale, 5),
+                "ambiguity": round(e.ambiguity, 5),
+                "channels": {c: {"offset_s": round(x, 6), "stderr_s": round(se, 6)}
+                             for c, (x, se) in e.alone_s.items()},
+                "channels_dropped": dict(e.dropped) or None,
+            }
+        return entry | {"fps": self.fps, "seconds": round(self.seconds, 2), "method": METHOD,
+                        "reason": self.reason}
 
 
-def read_rtk_track(interim_dir: Path, session: str) -> tuple[np.ndarray, np.ndarray]:
-    """(M,) s and (M, 2) m of a session's ingested RTK table, finite rows only."""
-    path = Path(interim_dir) / session / "rtk.parquet"
-    if not path.is_file():
-        raise SyncError(f"no RTK table at {path}; run the ingest stage")
-    rtk = pd.read_parquet(path, columns=["t", "x", "y"]).dropna().sort_values("t")
-    if len(rtk) < 2:
-        raise SyncError(f"{path}: fewer than two RTK fixes")
-    return rtk["t"].to_numpy(np.float64), rtk[["x", "y"]].to_numpy(np.float64)
+def read_robot_motion(interim_dir: Path, session: str) -> RobotMotion:
+    """A session's RTK track and gyro heading from its ingested ``rtk`` and ``imu`` tables."""
+    tables = {}
+    for name, columns in (("rtk", ["t", "x", "y"]), ("imu", ["t", "wz"])):
+        path = Path(interim_dir) / session / f"{name}.parquet"
+        if not path.is_file():
+            raise SyncError(f"no {name} table at {path}; run the ingest stage")
+        table = pd.read_parquet(path, columns=columns).dropna().sort_values("t")
+        if len(table) < 2:
+            raise SyncError(f"{path}: fewer than two rows with finite {columns}")
+        tables[name] = table
+    rtk, imu = tables["rtk"], tables["imu"]
+    return RobotMotion(rtk["t"].to_numpy(np.float64), rtk[["x", "y"]].to_numpy(np.float64),
+                       imu["t"].to_numpy(np.float64),
+                       yaw_from_gyro(imu["t"].to_numpy(), imu["wz"].to_numpy()))
 
 
 def sync_session(session: str, session_dir: Path, interim_dir: Path, config: SyncConfig,
@@ -584,16 +774,16 @@ def sync_session(session: str, session_dir: Path, interim_dir: Path, config: Syn
     try:
         video = read_drone_video(session_dir)
         result.fps = video.fps
-        rtk_t, rtk_xy = read_rtk_track(interim_dir, session)
+        result.motion = read_robot_motion(interim_dir, session)
         result.track = track_marker(video, config, progress)
         result.frames_total = result.track.frames_total
         result.frames_tracked = int(result.track.detected.sum())
-        result.estimate = estimate_offset(result.track, rtk_t, rtk_xy, config)
+        result.estimate = estimate_offset(result.track, result.motion, config)
         problems = check_estimate(result.estimate, config)
         result.status = "failed" if problems else "ok"
-        result.reason = "; ".join(problems) or None
         if problems:
-            result.reason += f" (rejected offset {result.estimate.offset_s:.3f} s)"
+            result.reason = "; ".join(problems) + \
+                f" (rejected offset {result.estimate.offset_s:.3f} s)"
     except SyncError as err:
         result.reason = str(err)
     result.seconds = time.perf_counter() - started

@@ -81,7 +81,8 @@ def test_camera_info_and_images_follow_ros_layout(recording) -> None:
     folder, _ = recording
     info = yaml.safe_load((folder / "camera_info.yaml").read_text())
     camera = zed_x_left(SCALE)
-    assert (info["image_width"], info["image_height"]) == (camera.width, camera.height) == (480, 300)
+    size = (info["image_width"], info["image_height"])
+    assert size == (camera.width, camera.height) == (480, 300)
     assert info["distortion_model"] == "plumb_bob"
     K = np.reshape(info["camera_matrix"]["data"], (info["camera_matrix"]["rows"],
                                                    info["camera_matrix"]["cols"]))

@@ -102,6 +102,52 @@ def test_simulate_stage_runs_under_the_smoke_profile(scratch_project: Path) -> N
     for name in ("sim_sites", "sim_signals"):
         for suffix in (".png", ".pdf"):
             assert (scratch_project / "figures" / f"{name}{suffix}").stat().st_size > 10_000
-    sessions = sorted(p.name for p in (scratch_project / "data" / "raw").iterdir())
+    raw = scratch_project / "data" / "raw"
+    sessions = sorted(p.parent.name for p in raw.glob("*/session.yaml"))
     assert sessions == sorted(profile_params("smoke")["sim"]["sites"])
+    assert len(list((raw / "calibration" / "images").glob("*.png"))) >= 6
     assert (scratch_project / "data" / "sim_truth" / "README.md").is_file()
+
+
+def test_ground_camera_topics_match_the_zed_x_model(campaign: Path) -> None:
+    import cv2
+
+    from uavterrain.sim.camera import zed_x_left
+
+    scale = profile_params("smoke")["sim"]["scale"]
+    camera = zed_x_left(scale)
+    messages = _read_bag(campaign / "raw" / "trails" / "bag")
+    images = messages["/zed_node/left_raw/image_raw_color/compressed"]
+    infos = messages["/zed_node/left_raw/camera_info"]
+    assert len(images) == len(infos) > 10
+    frame = cv2.imdecode(np.frombuffer(bytes(images[0][1].data), np.uint8), cv2.IMREAD_COLOR)
+    assert frame.shape == (camera.height, camera.width, 3)
+    info = infos[0][1]
+    assert (info.width, info.height) == (camera.width, camera.height)
+    # intrinsics at scale s: f/s and (c + 0.5)/s - 0.5 of the full 1920 x 1200 sensor
+    assert info.k[0] == pytest.approx(741.6 / scale)
+    assert info.k[2] == pytest.approx((959.5 + 0.5) / scale - 0.5)
+    stamps = [m[1].header.stamp.sec + 1e-9 * m[1].header.stamp.nanosec for m in images]
+    rate = profile_params("smoke")["sim"]["ground_camera"]["rate_hz"]
+    assert np.allclose(np.diff(stamps), 1.0 / rate, atol=1e-6)
+
+
+def test_drone_video_runs_in_its_own_clock(campaign: Path) -> None:
+    import cv2
+    import pandas as pd
+
+    meta = yaml.safe_load((campaign / "raw" / "trails" / "drone" / "video.yaml").read_text())
+    cap = cv2.VideoCapture(str(campaign / "raw" / "trails" / "drone" / "video.mp4"))
+    frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    cap.release()
+    assert frames == meta["frame_count"] > 5
+    truth = yaml.safe_load((campaign / "truth" / "trails" / "truth.yaml").read_text())
+    flight = pd.read_parquet(campaign / "truth" / "trails" / "flight.parquet")
+    offset = truth["drone_clock_offset_s"]
+    assert np.allclose(flight["t"], flight["t_drone"] + offset)
+    assert flight["t_drone"].iloc[0] == pytest.approx(meta["start_time_s"])
+    # the video starts before the robot's first message (the paper synced on motion onset)
+    messages = _read_bag(campaign / "raw" / "trails" / "bag")
+    first_imu = messages["/mti30/data"][0][1].header.stamp
+    assert flight["t"].iloc[0] < first_imu.sec + 1e-9 * first_imu.nanosec
+    assert abs(offset) <= profile_params("smoke")["sim"]["drone"]["clock_offset_max_s"]

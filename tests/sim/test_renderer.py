@@ -9,8 +9,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from scipy import ndimage
 
-from uavterrain.geometry import pixel_rays, project_points, rotation_from_rpy, se3_inverse
+from uavterrain.geometry import (pixel_rays, project_points, rotation_from_rpy, se3_inverse,
+                                 transform_points)
 from uavterrain.sim import camera as cam
 from uavterrain.sim import renderer as rnd
 from uavterrain.sim.renderer import HitKind
@@ -41,6 +43,12 @@ def grid_y(world: World) -> np.ndarray:
 def zed_pose(height_m: float = 0.8, pitch_rad: float = 0.0, yaw_rad: float = 0.0) -> np.ndarray:
     return cam.camera_pose(cam.body_pose((0.0, 0.0, 0.0), (0.0, 0.0, yaw_rad)),
                            cam.mount_transform((0.0, 0.0, height_m), (0.0, pitch_rad, 0.0)))
+
+
+def sample_image(image: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Bilinear samples of a 2-D image at (N, 2) pixel points (u, v)."""
+    maps = pts.astype(np.float32)[None]
+    return cv2.remap(image, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR)[0]
 
 
 def crossing(profile: np.ndarray, level: float) -> float:
@@ -84,10 +92,11 @@ def test_square_corners_land_where_the_pinhole_predicts(camera_name: str) -> Non
             p = a + s * (b - a)
             offsets = np.linspace(-6, 6, 121)
             pts = p + offsets[:, None] * normal
-            prof = cv2.remap(rad, pts[:, 0].astype(np.float32)[None], pts[:, 1].astype(np.float32)[None],
-                             cv2.INTER_LINEAR)[0]
+            prof = sample_image(rad, pts)
             errors.append(np.interp(crossing(prof, level), np.arange(121), offsets))
-    assert np.max(np.abs(errors)) < 0.5, errors
+    # the brief asks for +-0.5 px; the filtered edges are good to ~0.2 px, so a half-pixel
+    # convention slip (0.3 px and up) fails here
+    assert np.max(np.abs(errors)) < 0.3, errors
 
 
 def test_box_roof_edges_land_where_the_pinhole_predicts() -> None:
@@ -100,8 +109,9 @@ def test_box_roof_edges_land_where_the_pinhole_predicts() -> None:
     hits = rnd.render_hits(w, camera, T, rnd.Scene(bodies=(box,)))
     rad = hits.radiance[..., 1]
     level = 0.5 * (rad[hits.kind == HitKind.BODY].max() + rad[hits.kind == HitKind.GROUND].mean())
-    roof = np.array([[0.76, 0.69, 0.83], [-0.76, 0.69, 0.83], [-0.76, -0.69, 0.83], [0.76, -0.69, 0.83], [0.0, 0.0, 0.0]])
-    uv = project_points(camera.K, se3_inverse(T), (T_box @ np.column_stack([roof, np.ones(5)]).T).T[:, :3])
+    roof = np.array([[0.76, 0.69, 0.83], [-0.76, 0.69, 0.83], [-0.76, -0.69, 0.83],
+                     [0.76, -0.69, 0.83], [0.0, 0.0, 0.0]])
+    uv = project_points(camera.K, se3_inverse(T), transform_points(T_box, roof))
     errors = []
     for k in range(4):
         a, b = uv[k], uv[(k + 1) % 4]
@@ -110,11 +120,12 @@ def test_box_roof_edges_land_where_the_pinhole_predicts() -> None:
             outward = -outward
         for s in (0.25, 0.5, 0.75):
             pts = a + s * (b - a) + np.linspace(-5, 5, 101)[:, None] * outward
-            prof = cv2.remap(rad, pts[:, 0].astype(np.float32)[None], pts[:, 1].astype(np.float32)[None],
-                             cv2.INTER_LINEAR)[0]
+            prof = sample_image(rad, pts)
             errors.append(np.interp(crossing(prof, level), np.arange(101), np.linspace(-5, 5, 101)))
-    # the roof is 9 % nearer than the ground: a ground-plane model would miss by ~6 px here
+    # the roof is 9 % nearer than the ground: a ground-plane model would miss by ~6 px here;
+    # the supersampled silhouette is noisy to ~1/4 px, its mean along each edge is not
     assert np.max(np.abs(errors)) < 0.5, errors
+    assert np.max(np.abs(np.mean(np.reshape(errors, (4, 3)), axis=1))) < 0.25, errors
 
 
 def test_drone_gsd_on_flat_ground_is_altitude_over_focal() -> None:
@@ -157,13 +168,12 @@ def test_ground_pixel_footprint_grows_as_the_pinhole_predicts() -> None:
 def test_two_intrinsics_from_one_pose_are_related_by_k2_k1_inverse() -> None:
     rng = np.random.default_rng(3)
     w = strip_world(-1.0, 16.0, 10.0, 0.02)
-    from scipy import ndimage
-
     tone = ndimage.gaussian_filter(rng.standard_normal(w.shape), 6.0)
     w.albedo[:] = (0.3 + 0.12 * tone / tone.std())[..., None]
     T = zed_pose(0.8, 0.3)
     c1 = cam.zed_x_left(4)
-    c2 = cam.PinholeCamera("other", 400, 300, np.array([[260.0, 0, 230.0], [0, 255.0, 160.0], [0, 0, 1]]))
+    K2 = np.array([[260.0, 0, 230.0], [0, 255.0, 160.0], [0, 0, 1]])
+    c2 = cam.PinholeCamera(400, 300, K2, "other")
     rw = rnd.prepare_world(w)
     img1, img2 = rnd.render(rw, c1, T), rnd.render(rw, c2, T)
     H = c2.K @ np.linalg.inv(c1.K)
@@ -331,7 +341,8 @@ def test_vegetation_is_hit_from_the_side() -> None:
     w.leaf_area_density[:, hedge] = 6.0
     camera = cam.zed_x_left(8)
     hits = rnd.render_hits(w, camera, zed_pose(0.5))
-    centre = hits.kind[camera.height // 2 - 3: camera.height // 2 + 3, camera.width // 3: 2 * camera.width // 3]
+    h, w3 = camera.height // 2, camera.width // 3
+    centre = hits.kind[h - 3: h + 3, w3: 2 * w3]
     assert np.mean(centre == HitKind.LEAF) > 0.95
     pts = hits.point_m[camera.height // 2, camera.width // 2]
     assert 3.0 <= pts[0] <= 4.0
@@ -344,8 +355,8 @@ def test_drone_sees_the_robot_and_the_ground_camera_does_not() -> None:
     T_base = cam.body_pose((0.0, 0.0, 0.0), (0.0, 0.0, 0.4))
     scene = rnd.Scene(bodies=(rnd.robot_box(T_base),))
     rw = rnd.prepare_world(w)
-    zed = rnd.render_hits(rw, cam.zed_x_left(4),
-                          cam.camera_pose(T_base, cam.mount_transform(cam.ZED_X_MOUNT_XYZ_M)), scene)
+    T_zed = cam.camera_pose(T_base, cam.mount_transform(cam.ZED_X_MOUNT_XYZ_M))
+    zed = rnd.render_hits(rw, cam.zed_x_left(4), T_zed, scene)
     drone = rnd.render_hits(rw, cam.mavic_3e(4), cam.nadir_pose((0.0, 0.0, 10.0), 0.4), scene)
     assert not np.any(zed.kind == HitKind.BODY)
     roof_px = (1.52 * 1.38) * (cam.mavic_3e(4).focal_px / (10.0 - 0.83)) ** 2
@@ -354,8 +365,6 @@ def test_drone_sees_the_robot_and_the_ground_camera_does_not() -> None:
 
 def test_aruco_marker_is_detected_from_ten_metres() -> None:
     rng = np.random.default_rng(0)
-    from scipy import ndimage
-
     w = flat_world(16.0, 0.015)
     tone = ndimage.gaussian_filter(rng.standard_normal(w.shape), 2.0)
     w.albedo[:] = np.clip(0.25 + 0.1 * tone / tone.std(), 0.02, 0.9)[..., None] * [1.0, 0.9, 0.75]
@@ -366,9 +375,10 @@ def test_aruco_marker_is_detected_from_ten_metres() -> None:
     n, found, corner_err = 20, 0, []
     for k in range(n):
         yaw_robot = rng.uniform(-np.pi, np.pi)
-        T_base = cam.body_pose((rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), 0.0), (0, 0, yaw_robot))
-        T = cam.nadir_pose((rng.uniform(-1.5, 1.5), rng.uniform(-1.0, 1.0), 10.0 + rng.normal(0, 0.3)),
-                           yaw_robot + rng.uniform(-0.3, 0.3), tilt_rad=tuple(rng.normal(0, 0.02, 2)))
+        T_base = cam.body_pose((*rng.uniform(-0.5, 0.5, 2), 0.0), (0, 0, yaw_robot))
+        drone_xyz = (rng.uniform(-1.5, 1.5), rng.uniform(-1.0, 1.0), 10.0 + rng.normal(0, 0.3))
+        T = cam.nadir_pose(drone_xyz, yaw_robot + rng.uniform(-0.3, 0.3),
+                           tilt_rad=tuple(rng.normal(0, 0.02, 2)))
         radiance = rnd.render(rw, camera, T, rnd.Scene(bodies=(rnd.robot_box(T_base),)), seed=k)
         image, _ = cam.apply_sensor(radiance, rng)
         image = cam.decode_jpeg(cam.encode_jpeg(image, 90))
@@ -380,8 +390,7 @@ def test_aruco_marker_is_detected_from_ten_metres() -> None:
         # marker image; its top edge faces the robot's front) at the roof height
         s = 0.175
         local = np.array([[s, s, 0.83], [s, -s, 0.83], [-s, -s, 0.83], [-s, s, 0.83], ])
-        world_pts = (T_base @ np.column_stack([local, np.ones(4)]).T).T[:, :3]
-        expected = project_points(camera.K, se3_inverse(T), world_pts)
+        expected = project_points(camera.K, se3_inverse(T), transform_points(T_base, local))
         got = corners[list(ids.ravel()).index(0)].reshape(4, 2)
         corner_err.append(np.abs(got - expected).max())
     assert found >= 0.95 * n
@@ -423,7 +432,7 @@ def test_renderer_has_no_camera_specific_branch() -> None:
     w = bright_square_world(0.405, 0.02)
     T = zed_pose(0.8, 0.2)
     zed = cam.zed_x_left(8)
-    twin = cam.PinholeCamera("mavic_3e", zed.width, zed.height, zed.K)
+    twin = cam.PinholeCamera(zed.width, zed.height, zed.K, "mavic_3e")
     np.testing.assert_array_equal(rnd.render(w, zed, T), rnd.render(w, twin, T))
 
 
@@ -432,3 +441,17 @@ def test_rotation_helpers_consistent_with_poses() -> None:
     # optical axis straight down, image up along the yaw heading
     np.testing.assert_allclose(T[:3, 2], [0, 0, -1], atol=1e-12)
     np.testing.assert_allclose(-T[:3, 1], rotation_from_rpy(0, 0, 0.5) @ [1, 0, 0], atol=1e-12)
+
+
+def test_camera_models_match_their_datasheets() -> None:
+    zed, mavic = cam.zed_x_left(1), cam.mavic_3e(1)
+    assert zed.fov_deg == pytest.approx((104.6, 77.9), abs=0.1)
+    assert mavic.fov_deg[0] == pytest.approx(70.2, abs=0.1)
+    z4, m4 = cam.zed_x_left(4), cam.mavic_3e(4)
+    assert (z4.width, z4.height, m4.width, m4.height) == (480, 300, 960, 540)
+    assert z4.focal_px == pytest.approx(185.4) and m4.focal_px == pytest.approx(683.0)
+    # the image centre stays the optical axis at every scale: (W - 1) / 2
+    assert (z4.K[0, 2], z4.K[1, 2], m4.K[0, 2], m4.K[1, 2]) == (239.5, 149.5, 479.5, 269.5)
+    # the ZED sits ahead of the robot's front face, so no ray of its view can meet the box
+    half_fov = np.radians(zed.fov_deg[0] / 2)
+    assert cam.ZED_X_MOUNT_XYZ_M[0] > rnd.ROBOT_SIZE_M[0] / 2 and half_fov < np.pi / 2

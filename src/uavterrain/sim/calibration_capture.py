@@ -1,10 +1,11 @@
 """The calibration captures: a chessboard on flat ground, seen by the ground camera at its mount.
 
-Paper Sec. III-B: the camera→robot extrinsic ``^R_C T`` comes from a chessboard laid on flat ground
-in front of the robot. The robot stands at rest at the origin of a small flat area (base_link =
-world frame, level); the board is printed into the ground albedo (it has no thickness) and moved
-to several placements; each is rendered with the same renderer and sensor model as the session
-frames. What a person in the field would bring back is written to ``folder``::
+Paper Sec. III-B: the camera→robot extrinsic ``^R_C T`` comes from a chessboard laid on flat
+ground in front of the robot. The robot stands at rest at the origin of a small flat area
+(base_link = world frame, level); the board is printed into the ground albedo (it has no
+thickness) and moved to several placements; each is rendered with the same renderer, robot body
+and sensor model as the session frames. What a person in the field would bring back is written
+to ``folder``::
 
     images/capture_NN.png   lossless RGB frames of the ZED X left camera
     camera_info.yaml        ROS camera_info layout (camera_calibration_parsers)
@@ -27,7 +28,7 @@ import numpy as np
 import yaml
 
 from uavterrain.geometry import OPTICAL_FROM_BODY, rpy_from_rotation
-from uavterrain.sim.camera import SensorModel, apply_sensor, zed_x_left
+from uavterrain.sim.camera import PinholeCamera, SensorModel, apply_sensor, zed_x_left
 from uavterrain.sim.capture import GroundCameraMount, render_frame
 from uavterrain.sim.materials import MATERIAL_INDEX
 from uavterrain.sim.random_fields import smooth_uniform
@@ -46,7 +47,8 @@ BOARD_FRAME_TEXT = (
     "centre of the inner-corner grid, x along increasing i, y along increasing j, z = x cross y "
     "up out of the printed face. The square whose lowest corner is (i, j), i in -1..cols-1, "
     "j in -1..rows-1, is black where i + j is even: the outer square at corner 0 is black, the "
-    "one at the opposite end white (cols + rows is odd), so the board's orientation is unambiguous.")
+    "one at the opposite end white (cols + rows is odd), so the board's orientation is "
+    "unambiguous.")
 PLACEMENT_TEXT = (
     "x_m, y_m: the board frame's origin in base_link (REP 103: x forward, y left, on the ground "
     "plane under the robot's centre); yaw_deg: angle of the board's x axis from base_link x, "
@@ -205,7 +207,7 @@ def paint_board(world: World, board: Chessboard, placement: Placement,
                  seed=world.seed, leaf_voxel_m=world.leaf_voxel_m, **layers)
 
 
-def camera_info_document(camera) -> dict[str, Any]:
+def camera_info_document(camera: PinholeCamera) -> dict[str, Any]:
     """ROS camera_info YAML (camera_calibration_parsers layout) of an ideal pinhole."""
     K = np.asarray(camera.K, dtype=np.float64)
     P = np.column_stack([K, np.zeros(3)])
@@ -226,7 +228,8 @@ def measure_placement(true: Placement, tape: TapeModel, rng: np.random.Generator
                      round(float(true.yaw_deg + rng.normal(0.0, tape.yaw_sigma_deg)), 1))
 
 
-def _check_in_view(board: Chessboard, placement: Placement, camera, T_base_cam: np.ndarray,
+def _check_in_view(board: Chessboard, placement: Placement, camera: PinholeCamera,
+                   T_base_cam: np.ndarray,
                    margin_px: float = 2.0) -> None:
     # the squares and half the white margin: the sheet's outer edge may touch the image border
     hx, hy = (h - board.margin_m / 2 for h in board.half_extent_m)
@@ -272,6 +275,8 @@ def record_calibration(folder: Path, scale: int, mount: GroundCameraMount, rng: 
         for placement in placements:
             _check_in_view(board, placement, camera, T_base_cam)
     (folder / "images").mkdir(parents=True, exist_ok=True)
+    for stale in (folder / "images").glob("capture_*.png"):
+        stale.unlink()  # a rerun with fewer placements must not leave unlisted frames behind
     captures, truth_placements = [], []
     for k, placement in enumerate(placements):
         rw = prepare_world(paint_board(area, board, placement))

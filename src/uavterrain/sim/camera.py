@@ -28,17 +28,18 @@ class CameraError(ValueError):
 class PinholeCamera:
     """An ideal pinhole (zero distortion): ``width x height`` pixels, (3, 3) intrinsics ``K``."""
 
-    name: str
     width: int
     height: int
     K: np.ndarray
+    name: str = "camera"
 
     def __post_init__(self) -> None:
         K = np.asarray(self.K, dtype=np.float64)
         if K.shape != (3, 3) or not (K[0, 0] > 0 and K[1, 1] > 0) or K[2, 2] != 1:
             raise CameraError(f"{self.name}: K must be (3, 3) with fx, fy > 0 and K[2, 2] = 1")
         if self.width < 1 or self.height < 1:
-            raise CameraError(f"{self.name}: image size must be positive, got {self.width}x{self.height}")
+            raise CameraError(f"{self.name}: image size must be positive, "
+                              f"got {self.width}x{self.height}")
         object.__setattr__(self, "K", K)
 
     @property
@@ -56,17 +57,18 @@ class PinholeCamera:
 
 def pinhole_camera(name: str, width_px: int, height_px: int, focal_px: float,
                    scale: float = 1) -> PinholeCamera:
-    """A centred pinhole of the full-resolution sensor ``width_px x height_px``, shrunk ``scale`` times.
+    """A centred pinhole of a ``width_px x height_px`` sensor, shrunk ``scale`` times.
 
-    The scaled size is rounded to whole pixels; the intrinsics follow ``f / s, (c + 0.5) / s - 0.5``.
+    The scaled size is rounded to whole pixels; the intrinsics follow ``f / s`` and
+    ``(c + 0.5) / s - 0.5``.
     """
     if not scale >= 1:
         raise CameraError(f"{name}: scale must be >= 1, got {scale}")
     K = np.array([[focal_px, 0.0, (width_px - 1) / 2],
                   [0.0, focal_px, (height_px - 1) / 2],
                   [0.0, 0.0, 1.0]])
-    return PinholeCamera(name, int(round(width_px / scale)), int(round(height_px / scale)),
-                         scale_intrinsics(K, scale))
+    return PinholeCamera(int(round(width_px / scale)), int(round(height_px / scale)),
+                         scale_intrinsics(K, scale), name)
 
 
 def zed_x_left(scale: float = 1) -> PinholeCamera:
@@ -113,7 +115,7 @@ def nadir_pose(xyz_m: tuple[float, float, float], yaw_rad: float,
 
 def look_at_pose(eye_m: np.ndarray, target_m: np.ndarray,
                  up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
-    """(4, 4) ``T_world_cam`` of a camera at ``eye_m`` whose optical axis passes through ``target_m``."""
+    """(4, 4) ``T_world_cam`` of a camera at ``eye_m`` whose optical axis meets ``target_m``."""
     eye, target, up = (np.asarray(a, dtype=np.float64) for a in (eye_m, target_m, up))
     z = target - eye
     if np.linalg.norm(z) == 0:
@@ -169,7 +171,8 @@ def encode_jpeg(image_rgb: np.ndarray, quality: int = 90) -> bytes:
     """JPEG bytes of an (H, W, 3) uint8 RGB image (OpenCV's encoder)."""
     image_rgb = np.asarray(image_rgb)
     if image_rgb.dtype != np.uint8 or image_rgb.ndim != 3 or image_rgb.shape[2] != 3:
-        raise CameraError(f"encode_jpeg takes (H, W, 3) uint8, got {image_rgb.dtype} {image_rgb.shape}")
+        raise CameraError(f"encode_jpeg takes (H, W, 3) uint8, "
+                          f"got {image_rgb.dtype} {image_rgb.shape}")
     ok, buf = cv2.imencode(".jpg", cv2.cvtColor(image_rgb, cv2.COLOR_RGB2BGR),
                            [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
     if not ok:

@@ -19,6 +19,7 @@ from tqdm.auto import tqdm
 from uavterrain.geodesy import enu_offset_origin
 from uavterrain.sim.capture import (GroundCameraMount, add_ground_camera, prepare_session_world,
                                     record_drone_video)
+from uavterrain.sim.calibration_capture import calibration_stream, record_calibration
 from uavterrain.sim.config import FOREST_SITES, TERRAIN_OF_SITE, SimConfig
 from uavterrain.sim.proprioception import simulate_proprioception
 from uavterrain.sim.records import Proprioception
@@ -35,6 +36,7 @@ SESSION_SPACING_S = 3600.0
 #: finer cells, and the full-resolution rasters (~0.3 GB per site) are rebuilt exactly from the
 #: recipe stored beside them (``build_site_world(site, WorldConfig, site_streams(seed, site)[0])``)
 TRUTH_RESOLUTION_M = 0.03
+CALIBRATION_MAX_SCALE = 4
 
 
 @dataclass
@@ -144,9 +146,14 @@ def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
     raw_dir.mkdir(parents=True, exist_ok=True)
     truth_dir.mkdir(parents=True, exist_ok=True)
     write_truth_readme(truth_dir)
+    mount = GroundCameraMount()
     records = []
-    for index, site in enumerate(tqdm(config.sites, desc="sites", disable=not progress)):
-        records.append(record_site(config, site, FOREST_SITES.index(site), raw_dir, truth_dir))
+    for site in tqdm(config.sites, desc="sites", disable=not progress):
+        records.append(record_site(config, site, FOREST_SITES.index(site), raw_dir, truth_dir, mount))
+    # the chessboard's corners need at least the default resolution to be found, so a coarser
+    # profile calibrates at scale 4 (its camera_info says so; extrinsics do not depend on it)
+    record_calibration(raw_dir / "calibration", min(config.scale, CALIBRATION_MAX_SCALE), mount,
+                       calibration_stream(config.seed), truth_dir=truth_dir)
     campus_rng = site_streams(config.seed, "campus", count=1)[0]
     campus = build_campus_world(config.campus_size_m, config.campus_resolution_m, campus_rng)
     step = max(1, int(round(TRUTH_RESOLUTION_M / config.campus_resolution_m)))

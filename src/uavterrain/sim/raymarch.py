@@ -1,8 +1,8 @@
 """Numba kernels of the renderer: height-field march, leaf-voxel DDA, boxes, texture filtering.
 
 Everything here works on plain arrays prepared by ``uavterrain.sim.renderer``; nothing knows which
-camera asked. Units: metres and radians in the world (ENU); "grid" coordinates ``(u, v)`` are raster
-columns and rows (``u = (x - x0) / res``), so the height sample ``[i, j]`` sits at ``(u, v) = (j, i)``.
+camera asked. Units: metres and radians in the world (ENU); "grid" coordinates ``(u, v)`` are
+raster columns and rows (``u = (x - x0) / res``): the sample ``[i, j]`` sits at ``(u, v) = (j, i)``.
 
 Pyramids are stored flat: level ``L`` of a pyramid occupies ``flat[off[L] : off[L] + nh[L]·nw[L]]``
 row-major (``(N, 3)`` rows for colour). Level 0 of the max pyramid has one entry per raster *cell*
@@ -86,9 +86,10 @@ def hit_boxes(o, d, boxes):
         t0, t1, axis, side = -BIG, BIG, 0, 0
         for k in range(3):
             # box-frame coordinate k of the origin and direction (R is world_from_box, row-major)
-            ol = (boxes[b, B_R + k] * (o[0] - boxes[b, B_C]) + boxes[b, B_R + 3 + k] * (o[1] - boxes[b, B_C + 1])
-                  + boxes[b, B_R + 6 + k] * (o[2] - boxes[b, B_C + 2]))
-            dl = boxes[b, B_R + k] * d[0] + boxes[b, B_R + 3 + k] * d[1] + boxes[b, B_R + 6 + k] * d[2]
+            r0, r1, r2 = boxes[b, B_R + k], boxes[b, B_R + 3 + k], boxes[b, B_R + 6 + k]
+            ol = (r0 * (o[0] - boxes[b, B_C]) + r1 * (o[1] - boxes[b, B_C + 1])
+                  + r2 * (o[2] - boxes[b, B_C + 2]))
+            dl = r0 * d[0] + r1 * d[1] + r2 * d[2]
             lo, hi = boxes[b, B_LO + k], boxes[b, B_HI + k]
             if ol < lo or ol > hi:
                 inside = False
@@ -187,7 +188,7 @@ def _cell_index(p, q, n):
     return min(max(int(math.floor(p + bias)), 0), n - 1)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, mx_w, prm):
     """First ground or leaf hit of a unit ray before ``t_limit``.
 
@@ -201,11 +202,12 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
     exactly (quadratic in t), so no ground feature is ever stepped over.
 
     Leaves: a voxel of edge e holds a leaf iff its centre lies between the ground and the canopy
-    top of the raster sample nearest to it and hash(ix, iy, iz, seed) < leafp = 3·(1 - exp(-G·LAD·e));
-    the leaf is the random plane of :func:`leaf_plane`. A ray crossing a voxel over a chord l
-    then meets a leaf with probability (1 - exp(-G·LAD·e))·l/e, so the gap fraction along any
-    path of length L through the canopy is exp(-G·LAD·L): exp(-G·LAI) at nadir, exp(-G·LAI/cos θ)
-    at zenith angle θ (Beer-Lambert with a spherical leaf-angle distribution).
+    top of the raster sample nearest to it and hash(ix, iy, iz, seed) < leafp, with
+    leafp = 3·(1 - exp(-G·LAD·e)); the leaf is the random plane of :func:`leaf_plane`. A ray
+    crossing a voxel over a chord l then meets a leaf with probability (1 - exp(-G·LAD·e))·l/e,
+    so the gap fraction along any path of length L through the canopy is exp(-G·LAD·L):
+    exp(-G·LAI) at nadir, exp(-G·LAI/cos θ) at zenith angle θ (Beer-Lambert with a spherical
+    leaf-angle distribution).
     """
     x0, y0, res, e = prm[P_X0], prm[P_Y0], prm[P_RES], prm[P_VOX]
     nh, nw = height.shape
@@ -281,7 +283,8 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
                 if not (level <= 4 and cf[node] and z_low > gx[node]):
                     if tin > t:
                         t = tin
-                        cj, ci = _cell_index(pu + t * du, du, ncu), _cell_index(pv + t * dv, dv, ncv)
+                        cj = _cell_index(pu + t * du, du, ncu)
+                        ci = _cell_index(pv + t * dv, dv, ncv)
                     level -= 1
                     continue
                 walk_end = te  # leaves only: the ground stays below the ray in this node
@@ -314,8 +317,9 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
                     if ix != col_x or iy != col_y:
                         # the raster sample under this voxel column (nearest to its centre)
                         col_x, col_y = ix, iy
-                        i = min(max(int(math.floor(((iy + 0.5) * e - y0) * inv_res + 0.5)), 0), nh - 1)
-                        j = min(max(int(math.floor(((ix + 0.5) * e - x0) * inv_res + 0.5)), 0), nw - 1)
+                        i = int(math.floor(((iy + 0.5) * e - y0) * inv_res + 0.5))
+                        j = int(math.floor(((ix + 0.5) * e - x0) * inv_res + 0.5))
+                        i, j = min(max(i, 0), nh - 1), min(max(j, 0), nw - 1)
                         col_p, col_g, col_top = leafp[i, j], height[i, j], ctop[i, j]
                     zc = (iz + 0.5) * e
                     if col_p > 0.0 and zc <= col_top and zc >= col_g:
@@ -323,8 +327,8 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
                             nx, ny, nz, off = leaf_plane(ix, iy, iz, seed, e)
                             nd = nx * d[0] + ny * d[1] + nz * d[2]
                             if nd != 0.0:
-                                t_leaf = (off - nx * (o[0] - (ix + 0.5) * e) - ny * (o[1] - (iy + 0.5) * e)
-                                          - nz * (o[2] - zc)) / nd
+                                t_leaf = (off - nx * (o[0] - (ix + 0.5) * e)
+                                          - ny * (o[1] - (iy + 0.5) * e) - nz * (o[2] - zc)) / nd
                                 if t_leaf >= max(tv, tin) and t_leaf < min(tvx, min(tvy, tvz)):
                                     # voxels further on start after this one ends: the first
                                     # leaf found is the nearest
@@ -377,7 +381,7 @@ def _level_variance(level):
     return (5.0 / 12.0) * 4.0 ** level - 0.25
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def sample_footprint(tex, off, nh, nw, u, v, aux, auy, avx, avy, prm):
     """Mean radiance over a pixel footprint centred at grid point (u, v).
 
@@ -459,7 +463,7 @@ def shade_leaf(d, ix, iy, iz, height, ctop, lad, canopy_alb, prm):
 
 # -- one ray, one image ------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def trace_ray(o, dun, d, eu, ev, height, ctop, leafp, lad, canopy_alb, mx, gx, cf, mx_off, mx_h,
               mx_w, tex, tex_off, tex_h, tex_w, boxes, box_tex, prm):
     """Trace the ray ``o + s·dun`` of one pixel (or sub-pixel) and shade what it hits.
@@ -519,47 +523,54 @@ def render_image(M, o, stride, seed, max_sub, height, ctop, leafp, lad, canopy_a
         row = (r * stride) % nrows
         dun = np.empty(3)
         d = np.empty(3)
+        fu = np.empty(3)
+        fv = np.empty(3)
         for col in range(ncols):
-            for k in range(3):
-                dun[k] = M[k, 0] * col + M[k, 1] * row + M[k, 2]
-            kind, t, through, cr, cg, cb = trace_ray(
-                o, dun, d, eu, ev, height, ctop, leafp, lad, canopy_alb, mx, gx, cf, mx_off, mx_h,
-                mx_w, tex, tex_off, tex_h, tex_w, boxes, box_tex, prm)
-            norm = math.sqrt(dun[0] * dun[0] + dun[1] * dun[1] + dun[2] * dun[2])
-            out_kind[row, col] = kind
-            if kind == SKY:
-                out_t[row, col] = np.inf
+            # sample -1 is the pixel-centre ray; it decides whether n x n sub-rays follow
+            sample, n = -1, 1
+            acc_r = acc_g = acc_b = 0.0
+            while True:
+                if sample < 0:
+                    su, sv = float(col), float(row)
+                    for k in range(3):
+                        fu[k], fv[k] = eu[k], ev[k]
+                else:
+                    a, b = sample // n, sample % n
+                    su = col + (a + hash_unit(col, row, sample, seed)) / n - 0.5
+                    sv = row + (b + hash_unit(col, row, sample, seed + 7919)) / n - 0.5
                 for k in range(3):
-                    out_xyz[row, col, k] = np.nan
-            else:
-                out_t[row, col] = t
+                    dun[k] = M[k, 0] * su + M[k, 1] * sv + M[k, 2]
+                kind, t, through, cr, cg, cb = trace_ray(
+                    o, dun, d, fu, fv, height, ctop, leafp, lad, canopy_alb, mx, gx, cf, mx_off,
+                    mx_h, mx_w, tex, tex_off, tex_h, tex_w, boxes, box_tex, prm)
+                if sample >= 0:
+                    acc_r += cr
+                    acc_g += cg
+                    acc_b += cb
+                    sample += 1
+                    if sample == n * n:
+                        cr, cg, cb = acc_r / (n * n), acc_g / (n * n), acc_b / (n * n)
+                        break
+                    continue
+                norm = math.sqrt(dun[0] * dun[0] + dun[1] * dun[1] + dun[2] * dun[2])
+                out_kind[row, col] = kind
+                if kind == SKY:
+                    out_t[row, col] = np.inf
+                    for k in range(3):
+                        out_xyz[row, col, k] = np.nan
+                else:
+                    out_t[row, col] = t
+                    for k in range(3):
+                        out_xyz[row, col, k] = o[k] + t * dun[k] / norm
+                if kind == BODY:
+                    n = min(max_sub, 2)
+                elif through and kind != SKY and t * pix / norm > e:
+                    n = min(max_sub, max(2, int(math.ceil(t * pix / norm / e))))
+                if n == 1:
+                    break
+                sample = 0
                 for k in range(3):
-                    out_xyz[row, col, k] = o[k] + t * dun[k] / norm
-            n = 1
-            if kind == BODY:
-                n = min(max_sub, 2)
-            elif through and kind != SKY:
-                foot = t * pix / norm
-                if foot > 0.75 * e:
-                    n = min(max_sub, max(2, int(math.ceil(foot / e))))
-            if n > 1:
-                sub_u, sub_v = eu / n, ev / n
-                cr = cg = cb = 0.0
-                for a in range(n):
-                    for b in range(n):
-                        ju = hash_unit(col, row, a * n + b, seed)
-                        jv = hash_unit(col, row, a * n + b, seed + 7919)
-                        su, sv = col + (a + ju) / n - 0.5, row + (b + jv) / n - 0.5
-                        for k in range(3):
-                            dun[k] = M[k, 0] * su + M[k, 1] * sv + M[k, 2]
-                        _, _, _, sr, sg, sb = trace_ray(
-                            o, dun, d, sub_u, sub_v, height, ctop, leafp, lad, canopy_alb,
-                            mx, gx, cf, mx_off, mx_h, mx_w, tex, tex_off, tex_h, tex_w, boxes, box_tex,
-                            prm)
-                        cr += sr
-                        cg += sg
-                        cb += sb
-                cr, cg, cb = cr / (n * n), cg / (n * n), cb / (n * n)
+                    fu[k], fv[k] = eu[k] / n, ev[k] / n
             out_rgb[row, col, 0] = cr
             out_rgb[row, col, 1] = cg
             out_rgb[row, col, 2] = cb

@@ -195,7 +195,11 @@ def _ground_radiance(world: World, lighting: Lighting) -> np.ndarray:
 
 @dataclass
 class RenderWorld:
-    """A world prepared for rendering under one lighting: pyramids and per-sample leaf tables."""
+    """A world prepared for rendering under one lighting: pyramids and per-sample leaf tables.
+
+    The leaf voxels themselves are drawn at render time from ``world.seed``, so a new seed needs
+    no new preparation; a changed raster does.
+    """
 
     world: World
     lighting: Lighting
@@ -212,6 +216,7 @@ class RenderWorld:
     level_layout: tuple[np.ndarray, np.ndarray, np.ndarray]
     radiance_pyramid: tuple[np.ndarray, ...]
     z_range_m: tuple[float, float]
+    leaf_voxel_m: float
 
 
 def prepare_world(world: World, lighting: Lighting = Lighting()) -> RenderWorld:
@@ -244,7 +249,7 @@ def prepare_world(world: World, lighting: Lighting = Lighting()) -> RenderWorld:
         top_levels=top_levels, ground_levels=ground_levels, leafy_levels=leafy_levels,
         level_layout=(off, nh, nw),
         radiance_pyramid=_filter_pyramid(_ground_radiance(world, lighting)),
-        z_range_m=(float(h.min()), float(top0.max())))
+        z_range_m=(float(h.min()), float(top0.max())), leaf_voxel_m=e)
 
 
 # -- rendering ---------------------------------------------------------------------------------
@@ -282,7 +287,7 @@ def _coprime_stride(n: int) -> int:
 
 
 def render_hits(world: World | RenderWorld, camera: PinholeCamera, T_world_cam: np.ndarray,
-                scene: Scene = Scene(), seed: int = 0, *, max_subsamples: int = 3,
+                scene: Scene = Scene(), seed: int = 0, *, max_subsamples: int = 2,
                 footprint_blur: float = 0.408, max_anisotropy: int = 16) -> Hits:
     """Trace one image: per-pixel hit distance, kind and point of the centre ray, and radiance.
 
@@ -301,7 +306,7 @@ def render_hits(world: World | RenderWorld, camera: PinholeCamera, T_world_cam: 
     w = rw.world
     light = scene.lighting
     prm = np.zeros(rm.N_PRM)
-    prm[[rm.P_X0, rm.P_Y0, rm.P_RES, rm.P_VOX]] = (*w.origin_xy_m, w.resolution_m, w.leaf_voxel_m)
+    prm[[rm.P_X0, rm.P_Y0, rm.P_RES, rm.P_VOX]] = (*w.origin_xy_m, w.resolution_m, rw.leaf_voxel_m)
     prm[[rm.P_ZMIN, rm.P_ZMAX]] = rw.z_range_m
     prm[rm.P_SUN:rm.P_SUN + 3] = light.sun_direction()
     prm[[rm.P_ESUN, rm.P_ESKY]] = light.sun_irradiance, light.sky_irradiance
