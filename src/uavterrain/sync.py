@@ -55,6 +55,11 @@ BASIN_S = 3.0
 NOMINAL_ALTITUDE_M = 10.0
 #: fewest frames of a piece of track that gets its own similarity
 MIN_PIECE_FRAMES = 4
+#: a residual beyond this many times the median residual is a gross error (false detection,
+#: slipped registration), not noise
+OUTLIER_FACTOR = 6.0
+#: times the fine search may follow a minimum past its bracket
+MAX_RECENTRE = 5
 #: residual scales assumed before a fit measures them, and the least they may become
 PRIOR_SIGMA = {"track": 0.05, "heading": math.radians(1.5)}
 SIGMA_FLOOR = {"track": 0.01, "heading": math.radians(0.3)}
@@ -569,12 +574,17 @@ class _Objective:
         return sum(f.sse / self.sigma[c] ** 2 for c, f in self.fits(offset).items())
 
     def minimise(self, centre: float, half_width: float) -> float:
-        # over the step from ``centre``: Brent's tolerance is relative to |x|, and clock
-        # offsets can be ~1e9 s
-        result = optimize.minimize_scalar(lambda d: self(centre + d), method="bounded",
-                                          bounds=(-half_width, half_width),
-                                          options={"xatol": 1e-5})
-        return float(centre + result.x)
+        """The minimum near ``centre``, following it when it sits on the bracket's edge."""
+        for _ in range(MAX_RECENTRE):
+            # over the step from ``centre``: Brent's tolerance is relative to |x|, and clock
+            # offsets can be ~1e9 s
+            step = optimize.minimize_scalar(lambda d: self(centre + d), method="bounded",
+                                            bounds=(-half_width, half_width),
+                                            options={"xatol": 1e-5}).x
+            centre += float(step)
+            if abs(step) < 0.9 * half_width:
+                break
+        return float(centre)
 
     def stderr(self, offset: float, h: float = 0.02) -> float:
         """Gauss–Newton: var = 2 / J'' with unit-variance residuals, each channel's share of
@@ -593,9 +603,11 @@ class _Objective:
 
 def _coarse_search(track: MarkerTrack, motion: RobotMotion, config: SyncConfig,
                    moving: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(G,) candidate offsets and (G,) their normalised RMS (NaN where not valid).
+    """(G,) candidate offsets and (G,) their cost (NaN where not valid).
 
-    Whole registration segments, not windows: a short window alone can fit a wrong offset.
+    The cost is the mean over channels of (RMS / that channel's best RMS)²: each channel
+    counts by how sharply it prefers an offset, not by its units or noise. Whole registration
+    segments, not windows: a short window alone can fit a wrong offset.
     """
     located = np.flatnonzero(track.detected)
     t_loc = track.t_drone[located]
@@ -605,18 +617,24 @@ def _coarse_search(track: MarkerTrack, motion: RobotMotion, config: SyncConfig,
     thin = np.zeros(track.frames_total, bool)
     thin[located[np.linspace(0, len(located) - 1,
                              min(len(located), COARSE_MAX_FRAMES)).astype(int)]] = True
-    cost = np.full(len(grid), np.nan)
+    rms = np.full((len(CHANNELS), len(grid)), np.nan)
     for i, offset in enumerate(grid):
         t = track.t_drone + offset
         inside = (t >= motion.rtk_t[0]) & (t <= motion.rtk_t[-1])
         if (inside & moving).sum() < config.min_motion_overlap * moving.sum():
             continue
-        rows = {c: r[thin[r]] for c in CHANNELS
-                if len(r := _channel_rows(c, track, motion, offset)) >= config.min_frames}
-        fits = _Objective(track, motion, track.segment, rows, PRIOR_SIGMA).fits(offset)
-        n = sum(f.residual.size for f in fits.values())
-        if n:
-            cost[i] = math.sqrt(sum(f.sse / PRIOR_SIGMA[c] ** 2 for c, f in fits.items()) / n)
+        for j, (name, fit) in enumerate(CHANNELS.items()):
+            rows = _channel_rows(name, track, motion, offset)
+            rows = rows[thin[rows]]
+            if len(rows) >= min(config.min_frames, thin.sum()):
+                result = fit(offset, track, motion, rows, track.segment)
+                if len(result.rows) >= MIN_PIECE_FRAMES:
+                    rms[j, i] = result.rms
+    usable = np.isfinite(rms).any(axis=1)
+    if not usable.any():
+        return grid, np.full(len(grid), np.nan)
+    ratio = rms[usable] / np.nanmin(rms[usable], axis=1, keepdims=True)
+    cost = np.mean(ratio**2, axis=0)  # NaN where any usable channel is missing
     return grid, cost
 
 
@@ -660,7 +678,7 @@ def estimate_offset(track: MarkerTrack, motion: RobotMotion, config: SyncConfig)
                                      SIGMA_FLOOR[c])
             # a false detection or a slipped registration: far outside the residual's spread
             distance = np.linalg.norm(fit.residual, axis=1)
-            bad = distance > max(4.0 * np.median(distance), 3 * SIGMA_FLOOR[c])
+            bad = distance > max(OUTLIER_FACTOR * np.median(distance), 3 * SIGMA_FLOOR[c])
             if bad.any():
                 objective.rows[c], changed = fit.rows[~bad], True
                 outliers += int(bad.sum())
