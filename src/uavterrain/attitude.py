@@ -81,8 +81,8 @@ class AttitudeConfig:
 def quaternion_from_gravity(acc_mps2: np.ndarray) -> np.ndarray:
     """(4,) ``[w, x, y, z]`` of the attitude (yaw 0) whose gravity is the mean of ``acc_mps2`` (N, 3).
 
-    >>> np.round(quaternion_from_gravity(np.array([[0.0, 0.0, 9.81]])), 6).tolist()
-    [1.0, 0.0, 0.0, 0.0]
+    >>> np.round(quaternion_from_gravity(np.array([[0.0, 0.0, 9.81]])), 6).tolist() == [1, 0, 0, 0]
+    True
     """
     roll, pitch = roll_pitch_from_gravity(np.mean(np.atleast_2d(acc_mps2), axis=0))
     cr, sr = np.cos(roll / 2), np.sin(roll / 2)

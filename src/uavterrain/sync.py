@@ -1,27 +1,34 @@
 """The drone video's clock offset to the robot clock, found from the robot's ArUco marker.
 
 The paper synchronised the drone video by hand, from the frame where the robot starts to move.
-Here it is automatic, with sub-frame precision even at 0.5–1 fps, as follows.
+Here it is automatic and sub-frame, even at 0.5–1 fps:
 
 1. Marker: the ArUco marker (DICT_4X4_50 id 0, 0.35 m side) is detected in every frame of
-   ``data/raw/<session>/drone/video.mp4`` (retried on a 2× upsampled frame: at low resolution a
-   module is about two pixels); frames without it are counted.
+   ``data/raw/<session>/drone/video.mp4`` (retried on a 2× upsampled frame: at low resolution
+   a module is about two pixels); frames without it are counted.
 2. Ego-motion: the drone lags behind the robot and drifts in the wind, so the marker's image
-   motion is the robot's minus the drone's. Each frame is registered onto a keyframe through the
-   ground, with the robot masked out: ORB matches and a MAGSAC homography, refined by pyramidal
-   Lucas–Kanade on the keyframe's corners. Keyframes are chained, so every marker position lands
-   in one ground-fixed image frame (a broken chain starts a new segment).
-3. Parallax: the marker is 0.83 m above the ground, so the ground point behind it is moved toward
-   the nadir by ``h / A`` (``A``: camera height above the ground, from the marker's perimeter,
-   1.4 m at depth ``A − h``); metres per pixel follow from the same perimeter.
-4. Offset: for a candidate offset ``δ`` the marker track at ``t_drone + δ`` is compared with the
-   RTK track (interpolated) after a least-squares 2-D similarity per segment (rotation,
-   translation, scale: the image axes are neither east nor metric exactly). A coarse grid over
-   every offset that keeps the moving part of the track inside the RTK recording, then a bounded
-   1-D minimisation; the robot moves 1.5 m/s, so position misfit resolves milliseconds.
-5. Confidence: residual RMS (m), frames used, fitted scale, and a standard error from the cost
-   curvature (Gauss–Newton, inflated for correlated residuals). A session that fails a check is
-   reported as failed with its reason, never as a silent number.
+   motion is the robot's minus the drone's. Each frame is registered onto a keyframe (else the
+   previous frame) through the ground, the robot masked out: ORB matches and a MAGSAC homography,
+   refined by pyramidal Lucas–Kanade. Chaining puts every marker position in one ground-fixed
+   image frame; a broken chain starts a new segment.
+3. Parallax and metres: the marker is 0.83 m above the ground, so its ground-plane image point
+   is pulled toward the nadir by ``h / A`` (``A``: camera height above the ground, from the
+   marker's 1.4 m perimeter at depth ``A − h``); metres per pixel come from the same perimeter.
+4. Evidence, two channels, both against robot-clock data at ``t_drone + δ``:
+   *track*: the marker's ground track against the RTK track (interpolated), after a
+   least-squares 2-D similarity (rotation, translation, scale) per piece of track;
+   *heading*: the marker's angle in the image against the heading integrated from the IMU's
+   z rate, after a constant per piece. Pieces are ``window_s`` windows of each registration
+   segment: over a monocular chain on uneven ground, rotation and scale drift by about a degree
+   and a few per cent per minute, and the heading reference (drone yaw, gyro bias) drifts too.
+   The robot moves 1.5 m/s and spot-turns at 0.6 rad/s, so either misfit resolves milliseconds.
+5. Offset: a coarse grid over every offset that keeps the moving part of the track inside the
+   RTK recording (each channel's RMS relative to its best), then a bounded 1-D minimisation of
+   Σ SSE/σ² with each channel's σ re-estimated from its residuals and gross outliers dropped.
+6. Confidence: residual RMS (m, deg), frames used, fitted scale, both channels' own offsets, and
+   a standard error from the cost curvature (Gauss–Newton, inflated for correlated residuals).
+   A session that fails a check (too few frames, ambiguous minimum, large standard error,
+   channels that disagree) is reported as failed with its reason, never as a silent number.
 
 Time convention (DESIGN.md): ``t_robot = t_drone + offset_s``. Output: ``data/sync.yaml``.
 This module knows nothing of the simulator: it reads ``data/raw`` and ``data/interim`` only.
@@ -47,8 +54,9 @@ from uavterrain import paths
 
 VIDEO_FILE, VIDEO_META = "drone/video.mp4", "drone/video.yaml"
 SYNC_FILE = "sync.yaml"
-METHOD = ("aruco marker track in a ground-registered frame (ORB+MAGSAC homography, LK refined), "
-          "height-corrected; similarity-aligned to the RTK track over the offset")
+METHOD = ("ArUco marker in ground-registered drone frames (ORB + MAGSAC homography, LK refined, "
+          "height-corrected) aligned over the offset with the RTK track (similarity per window) "
+          "and the gyro heading (constant per window)")
 #: offsets closer than this to the best one belong to its basin, not to a rival minimum
 BASIN_S = 3.0
 #: camera height assumed until the marker's perimeter gives one (Mavic flights: ~10 m), m
@@ -197,6 +205,18 @@ def detect_marker(gray: np.ndarray, detector: cv2.aruco.ArucoDetector, marker_id
     return None
 
 
+def _detect_near(gray: np.ndarray, detector: cv2.aruco.ArucoDetector, config: SyncConfig,
+                 centre: np.ndarray | None, radius_px: float) -> np.ndarray | None:
+    """:func:`detect_marker` in a window around the last sighting first (fast), then everywhere."""
+    if centre is not None:
+        x0, y0 = (max(0, int(v - radius_px)) for v in centre)
+        x1, y1 = int(centre[0] + radius_px) + 1, int(centre[1] + radius_px) + 1
+        found = detect_marker(gray[y0:y1, x0:x1], detector, config.marker_id, config.upsample)
+        if found is not None:
+            return found + [x0, y0]
+    return detect_marker(gray, detector, config.marker_id, config.upsample)
+
+
 def marker_perimeter_px(corners: np.ndarray) -> float:
     c = np.asarray(corners, dtype=np.float64)
     return float(np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1).sum())
@@ -330,7 +350,8 @@ def _local_scale(H: np.ndarray, p: np.ndarray) -> float:
     """Area scale factor (square root of the Jacobian determinant) of ``H`` at pixel ``p``."""
     eps = 0.5
     q = cv2.perspectiveTransform(np.float64([[p, p + [eps, 0], p + [0, eps]]]), H)[0]
-    return math.sqrt(abs(np.cross(q[1] - q[0], q[2] - q[0]))) / eps
+    (ax, ay), (bx, by) = q[1] - q[0], q[2] - q[0]
+    return math.sqrt(abs(ax * by - ay * bx)) / eps
 
 
 def track_marker(video: DroneVideo, config: SyncConfig, progress: bool = False) -> MarkerTrack:
@@ -343,7 +364,7 @@ def track_marker(video: DroneVideo, config: SyncConfig, progress: bool = False) 
     centre, height = None, NOMINAL_ALTITUDE_M
     for gray in tqdm(iter_gray_frames(video.path), desc=video.path.parent.parent.name,
                      unit="frame", disable=not progress):
-        found = detect_marker(gray, detector, config.marker_id, config.upsample)
+        found = _detect_near(gray, detector, config, centre, 4 * f * config.marker_side_m / height)
         if found is not None:
             centre = found.mean(axis=0)
             height = f * 4 * config.marker_side_m / marker_perimeter_px(found) \
@@ -385,7 +406,7 @@ def fit_similarity(src: np.ndarray, dst: np.ndarray) -> tuple[complex, complex]:
     ``|a|`` is the scale, ``arg a`` the rotation (no reflection).
 
     >>> a, b = fit_similarity(np.array([0, 1, 1j]), np.array([1, 1 + 2j, -1]))
-    >>> round(abs(a), 9), round(np.angle(a) / np.pi * 180, 6), complex(np.round(b, 9))
+    >>> round(abs(a), 9), round(float(np.degrees(np.angle(a))), 6), complex(np.round(b, 9))
     (2.0, 90.0, (1+0j))
     """
     mu_s, mu_d = src.mean(), dst.mean()
@@ -548,6 +569,7 @@ class OffsetEstimate:
     ambiguity: float            # best coarse cost / best outside the minimum's basin
     grid_s: np.ndarray          # (G,) coarse candidate offsets
     grid_cost: np.ndarray       # (G,) their normalised RMS (NaN: not a valid candidate)
+    pieces: np.ndarray          # (N,) piece of each frame in the fine fit
 
     @property
     def frames_used(self) -> int:
@@ -697,7 +719,16 @@ def estimate_offset(track: MarkerTrack, motion: RobotMotion, config: SyncConfig)
         x = one.minimise(grid[best], margin)
         alone[c] = (x, one.stderr(x))
     return OffsetEstimate(offset, objective.stderr(offset), objective.fits(offset),
-                          dict(objective.sigma), alone, dropped, outliers, ambiguity, grid, cost)
+                          dict(objective.sigma), alone, dropped, outliers, ambiguity, grid, cost,
+                          pieces)
+
+
+def fine_cost(estimate: OffsetEstimate, track: MarkerTrack, motion: RobotMotion,
+              offsets_s: np.ndarray) -> np.ndarray:
+    """(G,) the final objective Σ SSE/σ² at ``offsets_s`` (its frames, pieces and σ fixed)."""
+    objective = _Objective(track, motion, estimate.pieces,
+                           {c: f.rows for c, f in estimate.channels.items()}, estimate.sigma)
+    return np.array([objective(float(x)) for x in np.atleast_1d(offsets_s)])
 
 
 def check_estimate(estimate: OffsetEstimate, config: SyncConfig) -> list[str]:

@@ -363,6 +363,20 @@ def test_drone_sees_the_robot_and_the_ground_camera_does_not() -> None:
     assert np.sum(drone.kind == HitKind.BODY) == pytest.approx(roof_px, rel=0.05)
 
 
+def test_grass_taller_than_the_robot_is_pushed_aside_by_its_body() -> None:
+    # 1.2 m grass over a 0.83 m robot: the body displaces the plants in its footprint, so the drone
+    # sees the whole roof, while the grass around it still stands
+    w = canopy_world(14.0, 1.2, 3.0)
+    T_base = cam.body_pose((0.0, 0.0, 0.0), (0.0, 0.0, 0.4))
+    scene = rnd.Scene(bodies=(rnd.robot_box(T_base),))
+    drone = rnd.render_hits(w, cam.mavic_3e(4), cam.nadir_pose((0.0, 0.0, 10.0), 0.4), scene)
+    roof_px = (1.52 * 1.38) * (cam.mavic_3e(4).focal_px / (10.0 - 0.83)) ** 2
+    assert np.sum(drone.kind == HitKind.BODY) == pytest.approx(roof_px, rel=0.05)
+    around = np.hypot(drone.point_m[..., 0], drone.point_m[..., 1])
+    ring = (around > 1.5) & (around < 3.0)
+    assert np.mean(drone.kind[ring] == HitKind.LEAF) > 0.5
+
+
 def test_aruco_marker_is_detected_from_ten_metres() -> None:
     rng = np.random.default_rng(0)
     w = flat_world(16.0, 0.015)

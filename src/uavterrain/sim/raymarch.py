@@ -113,6 +113,21 @@ def hit_boxes(o, d, boxes):
 
 
 @njit(cache=True)
+def under_a_box(x, y, boxes):
+    """Whether ENU ``(x, y)`` lies in the footprint of a box: its body has pushed the plants aside."""
+    for b in range(boxes.shape[0]):
+        inside = True
+        for k in range(2):
+            r0, r1 = boxes[b, B_R + k], boxes[b, B_R + 3 + k]
+            ol = r0 * (x - boxes[b, B_C]) + r1 * (y - boxes[b, B_C + 1])
+            if ol < boxes[b, B_LO + k] or ol > boxes[b, B_HI + k]:
+                inside = False
+        if inside:
+            return True
+    return False
+
+
+@njit(cache=True)
 def shade_box(o, d, t, b, axis, side, boxes, box_tex, prm):
     """Lambertian radiance (r, g, b) of a box face; the +z face carries the roof texture."""
     sgn = 1.0 if side == 1 else -1.0
@@ -189,7 +204,8 @@ def _cell_index(p, q, n):
 
 
 @njit(cache=True)
-def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, mx_w, prm):
+def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, mx_w, prm,
+                  boxes):
     """First ground or leaf hit of a unit ray before ``t_limit``.
 
     Returns (kind, t, through_canopy, ix, iy, iz); kind is SKY when nothing is hit.
@@ -323,7 +339,8 @@ def march_terrain(o, d, t_limit, height, ctop, leafp, mx, gx, cf, mx_off, mx_h, 
                         col_p, col_g, col_top = leafp[i, j], height[i, j], ctop[i, j]
                     zc = (iz + 0.5) * e
                     if col_p > 0.0 and zc <= col_top and zc >= col_g:
-                        if hash_unit(ix, iy, iz, seed) < col_p:
+                        if (hash_unit(ix, iy, iz, seed) < col_p
+                                and not under_a_box((ix + 0.5) * e, (iy + 0.5) * e, boxes)):
                             nx, ny, nz, off = leaf_plane(ix, iy, iz, seed, e)
                             nd = nx * d[0] + ny * d[1] + nz * d[2]
                             if nd != 0.0:
@@ -478,7 +495,7 @@ def trace_ray(o, dun, d, eu, ev, height, ctop, leafp, lad, canopy_alb, mx, gx, c
         d[k] = dun[k] / norm
     tb, b, axis, side = hit_boxes(o, d, boxes)
     kind, t, through, ix, iy, iz = march_terrain(o, d, tb, height, ctop, leafp, mx, gx, cf,
-                                                 mx_off, mx_h, mx_w, prm)
+                                                 mx_off, mx_h, mx_w, prm, boxes)
     if kind == SKY and tb < BIG:
         kind, t = BODY, tb
     if kind == SKY:
