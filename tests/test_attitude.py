@@ -9,13 +9,15 @@ import pytest
 
 from uavterrain.attitude import (ATTITUDE_COLUMNS, AttitudeConfig, AttitudeError,
                                  estimate_attitude, kinematic_acceleration,
-                                 quaternion_from_gravity, read_attitude, roll_pitch_from_quaternions,
-                                 rotation_ground_robot, write_attitudes)
+                                 quaternion_from_gravity, read_attitude,
+                                 roll_pitch_from_quaternions, rotation_ground_robot,
+                                 write_attitudes)
 from uavterrain.geometry import rotation_from_rpy
 
 G = 9.81
 RATE_HZ = 100.0
-PLAIN = AttitudeConfig(madgwick_gain=0.01, init_window_s=0.5, compensate_acceleration=False)
+PLAIN = AttitudeConfig(madgwick_gain=0.01, init_window_s=0.5, accel_lowpass_hz=1.0,
+                       compensate_acceleration=False)
 
 
 def specific_force(roll: np.ndarray, pitch: np.ndarray, accel_world: np.ndarray) -> np.ndarray:
@@ -89,22 +91,27 @@ def test_braking_robot_stays_level_with_odometry_compensation() -> None:
     acc = noisy(specific_force(np.zeros(n), np.zeros(n), np.column_stack(
         [accel, np.zeros(n), np.zeros(n)])), 0.02, 0.0, rng)
     gyr = noisy(np.zeros((n, 3)), 0.003, 0.0, rng)
-    odom = pd.DataFrame({"t": t[::5], "v": speed[::5], "omega": np.zeros(len(t[::5]))})
-    compensated = AttitudeConfig(0.01, 0.5, True, 0.25)
-    body = kinematic_acceleration(t, odom["t"], odom["v"], odom["omega"], 0.25)
-    plain = estimate_attitude(t, acc, gyr, AttitudeConfig(0.1, 0.5, False))
+    odom = pd.DataFrame({"t": t[::5], "v": speed[::5]})
+    compensated = AttitudeConfig(0.01, 0.5, 1.0, True, 0.25)
+    body = kinematic_acceleration(t, gyr[:, 2], odom["t"], odom["v"], 0.25)
+    plain = estimate_attitude(t, acc, gyr, AttitudeConfig(0.1, 0.5, 1.0, False))
     fixed = estimate_attitude(t, acc - body, gyr, compensated)
     assert np.max(np.abs(np.degrees(plain["pitch_rad"]))) > 1.5
     assert np.max(np.abs(np.degrees(fixed["pitch_rad"]))) < 0.3
 
 
-def test_kinematic_acceleration_is_forward_and_centripetal() -> None:
-    t = np.arange(0, 10, 0.05)
-    speed, omega = 0.5 * t, np.full(len(t), 0.2)
-    body = kinematic_acceleration(t[20:-20], t, speed, omega, 0.25)
-    np.testing.assert_allclose(body[:, 0], 0.5, atol=1e-9)
-    np.testing.assert_allclose(body[:, 1], 0.5 * t[20:-20] * 0.2, rtol=0.02)
+def test_kinematic_acceleration_is_forward_centripetal_and_lever_arm() -> None:
+    t = np.arange(0, 10, 0.01)
+    speed, wz = 0.5 * t, np.full(len(t), 0.2)
+    inner = slice(100, -100)
+    body = kinematic_acceleration(t, wz, t[::5], speed[::5], 0.25)
+    np.testing.assert_allclose(body[inner, 0], 0.5, atol=1e-6)
+    np.testing.assert_allclose(body[inner, 1], speed[inner] * 0.2, rtol=0.01)
     np.testing.assert_array_equal(body[:, 2], 0.0)
+    # a spot turn at 0.6 rad/s seen by an IMU 0.3 m ahead of base_link: 0.108 m/s² backwards
+    spot = kinematic_acceleration(t, np.full(len(t), 0.6), t[::5], np.zeros(len(t[::5])), 0.25,
+                                  (0.3, 0.0, 0.55))
+    np.testing.assert_allclose(spot[inner], [[-0.108, 0.0, 0.0]] * len(t[inner]), atol=1e-9)
 
 
 def test_quaternion_conventions_agree_with_geometry() -> None:
@@ -120,7 +127,8 @@ def test_quaternion_conventions_agree_with_geometry() -> None:
 def test_bad_input_is_named() -> None:
     with pytest.raises(AttitudeError, match="madgwick_gain"):
         AttitudeConfig.from_params({"madgwick_gain": -1, "init_window_s": 1,
-                                    "compensate_acceleration": True, "odom_smoothing_s": 0.2})
+                                    "accel_lowpass_hz": 1.0, "compensate_acceleration": True,
+                                    "odom_smoothing_s": 0.2, "imu_position_m": [0, 0, 0]})
     with pytest.raises(AttitudeError, match="exactly"):
         AttitudeConfig.from_params({"madgwick_gain": 0.01})
     with pytest.raises(AttitudeError, match="increasing"):
@@ -141,8 +149,9 @@ def test_write_attitudes_reads_interim_and_writes_one_table_per_session(tmp_path
                  ).to_parquet(session / "imu.parquet")
     pd.DataFrame({"t": t[::5], "v": np.zeros(n // 5), "omega": np.zeros(n // 5)}
                  ).to_parquet(session / "wheel_odom.parquet")
-    section = {"madgwick_gain": 0.01, "init_window_s": 0.5, "compensate_acceleration": True,
-               "odom_smoothing_s": 0.25}
+    section = {"madgwick_gain": 0.01, "init_window_s": 0.5, "accel_lowpass_hz": 1.0,
+               "compensate_acceleration": True, "odom_smoothing_s": 0.25,
+               "imu_position_m": [0.3, 0.0, 0.55]}
     written = write_attitudes(section, interim_dir=tmp_path / "interim",
                               attitude_dir=tmp_path / "attitude")
     assert written == {"quarry": tmp_path / "attitude" / "quarry.parquet"}

@@ -6,14 +6,17 @@ rotation from the robot to that ground frame, ``^G R_T(t) = Ry(pitch) · Rx(roll
 roll and pitch (yaw does not change how the plane looks from the robot). They come from the IMU's
 gyroscope and accelerometer, fused by ``ahrs.filters.Madgwick`` (IMU form, no magnetometer) at the
 IMU's rate; the filter starts from the gravity direction averaged over the first accelerometer
-samples (the robot waits at rest before it drives). The MTi's own orientation field is not used:
-the pipeline makes its own estimate, as the paper did.
+samples (the robot waits at rest before it drives), and its accelerometer input is low-passed
+first (zero-phase, ``accel_lowpass_hz``): vibration, not tilt, is what it holds above a few Hz.
+The MTi's own orientation field is not used: the pipeline makes its own estimate, as the paper
+did.
 
 An accelerometer reads gravity *plus* the body's own acceleration: braking at 0.6 m/s² looks like
-3.5° of pitch to a filter that takes it for gravity. With ``compensate_acceleration`` the forward
-(dv/dt) and centripetal (v·ω) accelerations that wheel odometry implies are subtracted before the
-filter (the paper does not say it did this; on the simulated drives it cuts the pitch error about
-four times). Wheel slip makes this approximate, which is why the filter still weighs it by β.
+3.5° of pitch to a filter that takes it for gravity. With ``compensate_acceleration`` the drive's
+accelerations are subtracted before the filter: forward (dv/dt of wheel odometry), centripetal
+(v·ω_z) and, for an IMU mounted off base_link, the spot turns' lever-arm terms (the paper does not
+say it did any of this; on the simulated drives it cuts the pitch error about three times). Wheel
+slip makes this approximate, which is why the filter still weighs it by β.
 
 Output: ``data/attitude/<session>.parquet`` with columns ``t`` (s, robot clock, the IMU stamps),
 ``roll_rad``, ``pitch_rad``. DESIGN.md names ``data/interim/<session>/attitude.parquet``, but
@@ -33,14 +36,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from ahrs.filters import Madgwick
-from scipy import ndimage
+from scipy import ndimage, signal
 
 from uavterrain import paths
 from uavterrain.geometry import rotation_from_rpy
 
 ATTITUDE_COLUMNS = ("t", "roll_rad", "pitch_rad")
 IMU_COLUMNS = ("t", "ax", "ay", "az", "wx", "wy", "wz")
-ODOM_COLUMNS = ("t", "v", "omega")
+ODOM_COLUMNS = ("t", "v")
 #: a stamp interval longer than this many median intervals is a gap: the filter does not
 #: integrate the gyroscope across it (one sample's rate over seconds would be fiction)
 GAP_FACTOR = 5.0
@@ -56,22 +59,33 @@ class AttitudeConfig:
 
     madgwick_gain: float            # β of the Madgwick filter, rad/s (its assumed gyro error)
     init_window_s: float            # the first accelerometer samples averaged for the start
-    compensate_acceleration: bool = True  # subtract wheel-odometry dv/dt and v·ω first
-    odom_smoothing_s: float = 0.25  # moving average of the odometry speed before differencing
+    accel_lowpass_hz: float = 1.0   # zero-phase low-pass of the accelerometer (0: none)
+    compensate_acceleration: bool = True  # subtract the drive's accelerations first
+    odom_smoothing_s: float = 0.25  # moving average of odometry speed and gyro z rate
+    imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # IMU in base_link (URDF)
 
     @classmethod
     def from_params(cls, section: Mapping[str, Any]) -> AttitudeConfig:
-        keys = ("madgwick_gain", "init_window_s", "compensate_acceleration", "odom_smoothing_s")
+        keys = ("madgwick_gain", "init_window_s", "accel_lowpass_hz", "compensate_acceleration",
+                "odom_smoothing_s", "imu_position_m")
         if not isinstance(section, Mapping) or set(section) != set(keys):
             raise AttitudeError(f"params sync.attitude must hold exactly {list(keys)}, "
                                 f"got {section!r}")
         if not isinstance(section["compensate_acceleration"], bool):
             raise AttitudeError("params sync.attitude.compensate_acceleration must be true or "
                                 f"false, got {section['compensate_acceleration']!r}")
-        values: dict[str, Any] = {"compensate_acceleration": section["compensate_acceleration"]}
-        for key in ("madgwick_gain", "init_window_s", "odom_smoothing_s"):
+        position = section["imu_position_m"]
+        if (not isinstance(position, (list, tuple)) or len(position) != 3
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                           for v in position)):
+            raise AttitudeError("params sync.attitude.imu_position_m must be [x, y, z] metres, "
+                                f"got {position!r}")
+        values: dict[str, Any] = {"compensate_acceleration": section["compensate_acceleration"],
+                                  "imu_position_m": tuple(float(v) for v in position)}
+        for key in ("madgwick_gain", "init_window_s", "accel_lowpass_hz", "odom_smoothing_s"):
             value = section[key]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not (value >= 0 if key == "accel_lowpass_hz" else value > 0)):
                 raise AttitudeError(f"params sync.attitude.{key} must be a number > 0, "
                                     f"got {value!r}")
             values[key] = float(value)
@@ -79,7 +93,7 @@ class AttitudeConfig:
 
 
 def quaternion_from_gravity(acc_mps2: np.ndarray) -> np.ndarray:
-    """(4,) ``[w, x, y, z]`` of the attitude (yaw 0) whose gravity is the mean of ``acc_mps2`` (N, 3).
+    """(4,) ``[w, x, y, z]``: the attitude (yaw 0) whose gravity is the mean of ``acc_mps2`` (N, 3).
 
     >>> np.round(quaternion_from_gravity(np.array([[0.0, 0.0, 9.81]])), 6).tolist() == [1, 0, 0, 0]
     True
@@ -92,7 +106,7 @@ def quaternion_from_gravity(acc_mps2: np.ndarray) -> np.ndarray:
 
 
 def roll_pitch_from_gravity(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Roll and pitch (rad) of a body whose upward gravity reaction, in body axes, is ``up`` (..., 3).
+    """Roll and pitch (rad) of a body whose upward gravity reaction in body axes is ``up`` (..., 3).
 
     ``up`` is what a level accelerometer at rest reads (+z), or the third row of ``R_world_body``.
     """
@@ -131,6 +145,12 @@ def estimate_attitude(t_s: np.ndarray, acc_mps2: np.ndarray, gyr_radps: np.ndarr
     if not (np.isfinite(acc).all() and np.isfinite(gyr).all()):
         raise AttitudeError("the IMU table holds NaN or infinite samples")
     median_dt = float(np.median(dt))
+    if config.accel_lowpass_hz and config.accel_lowpass_hz < 0.5 / median_dt and n > 12:
+        # drivetrain vibration (10–30 Hz) randomises the direction of Madgwick's normalised
+        # gradient step, so while cruising the gyro's bias outruns the correction; gravity only
+        # matters at low frequency, where the gyro is weakest. Zero-phase: no lag.
+        acc = signal.filtfilt(*signal.butter(2, config.accel_lowpass_hz, fs=1.0 / median_dt),
+                              acc, axis=0)
     init = t < t[0] + config.init_window_s
     q0 = quaternion_from_gravity(acc[init] if init.sum() >= 1 else acc[:1])
     madgwick = Madgwick(frequency=1.0 / median_dt, gain=config.madgwick_gain, q0=q0)
@@ -155,30 +175,44 @@ def rotation_ground_robot(roll_rad: np.ndarray, pitch_rad: np.ndarray) -> np.nda
     return np.stack([rotation_from_rpy(r, p, 0.0) for r, p in zip(roll, pitch)])
 
 
-def kinematic_acceleration(t_s: np.ndarray, odom_t_s: np.ndarray, speed_mps: np.ndarray,
-                           yaw_rate_radps: np.ndarray, smoothing_s: float) -> np.ndarray:
-    """(N, 3) body acceleration (m/s², base_link axes) implied by wheel odometry at ``t_s`` (N,).
+def kinematic_acceleration(t_s: np.ndarray, wz_radps: np.ndarray, odom_t_s: np.ndarray,
+                           speed_mps: np.ndarray, smoothing_s: float,
+                           imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+                           ) -> np.ndarray:
+    """(N, 3) acceleration of the IMU (m/s², base_link axes) from the drive, at ``t_s`` (N,).
 
-    Forward: the time derivative of the speed after a ``smoothing_s`` moving average (odometry
-    speed is noisy and slips); left: the centripetal ``v · ω``; up: 0 (heave is the ground's, not
-    the drive's). Odometry series are (M,) at their own stamps ``odom_t_s``.
+    base_link's own: forward the derivative of the odometry speed (after a ``smoothing_s``
+    moving average: it is noisy and slips), left the centripetal ``v · ω_z``. At an IMU mounted
+    ``imu_position_m`` = r from base_link, a spot turn adds ``ω̇ × r + ω × (ω × r)`` about z
+    (0.1 m/s², 0.6° of false pitch, at 0.6 rad/s and 0.3 m). ``ω_z`` is the gyro's
+    ``wz_radps`` (N,), better than skidding wheels. Vertical: 0 (heave is the ground's).
+    Odometry series are (M,) at their own stamps ``odom_t_s``.
     """
     t_o = np.asarray(odom_t_s, dtype=np.float64)
     v = np.asarray(speed_mps, dtype=np.float64)
-    w = np.asarray(yaw_rate_radps, dtype=np.float64)
+    t = np.asarray(t_s, dtype=np.float64)
     if len(t_o) < 3 or not np.all(np.diff(t_o) > 0):
         raise AttitudeError("wheel odometry needs at least 3 strictly increasing stamps")
-    window = max(1, int(round(smoothing_s / float(np.median(np.diff(t_o))))))
-    v_smooth = ndimage.uniform_filter1d(v, window, mode="nearest")
-    forward = np.gradient(v_smooth, t_o)
-    t = np.asarray(t_s, dtype=np.float64)
-    return np.column_stack([np.interp(t, t_o, forward), np.interp(t, t_o, v_smooth * w),
-                            np.zeros(len(t))])
+    if len(t) < 3:
+        raise AttitudeError("the IMU series needs at least 3 samples")
+
+    def smooth(x: np.ndarray, stamps: np.ndarray) -> np.ndarray:
+        window = max(1, int(round(smoothing_s / float(np.median(np.diff(stamps))))))
+        return ndimage.uniform_filter1d(x, window, mode="nearest")
+
+    v_smooth = smooth(v, t_o)
+    speed = np.interp(t, t_o, v_smooth)
+    forward = np.interp(t, t_o, np.gradient(v_smooth, t_o))
+    w = smooth(np.asarray(wz_radps, dtype=np.float64), t)
+    w_dot = np.gradient(w, t)
+    rx, ry, _ = imu_position_m
+    return np.column_stack([forward - w_dot * ry - w**2 * rx,
+                            speed * w + w_dot * rx - w**2 * ry, np.zeros(len(t))])
 
 
 def attitude_of_tables(imu: pd.DataFrame, config: AttitudeConfig,
                        wheel_odom: pd.DataFrame | None = None, session: str = "?") -> pd.DataFrame:
-    """:func:`estimate_attitude` of an ingested ``imu`` table (and ``wheel_odom`` when compensating)."""
+    """:func:`estimate_attitude` of an ingested ``imu`` table (``wheel_odom``: to compensate)."""
     missing = [c for c in IMU_COLUMNS if c not in imu.columns]
     if missing:
         raise AttitudeError(f"session {session}: imu table lacks columns {missing}")
@@ -189,10 +223,9 @@ def attitude_of_tables(imu: pd.DataFrame, config: AttitudeConfig,
             if wheel_odom is None or any(c not in wheel_odom.columns for c in ODOM_COLUMNS):
                 raise AttitudeError(f"compensate_acceleration needs a wheel_odom table with "
                                     f"columns {list(ODOM_COLUMNS)}")
-            acc = acc - kinematic_acceleration(t, wheel_odom["t"].to_numpy(),
-                                               wheel_odom["v"].to_numpy(),
-                                               wheel_odom["omega"].to_numpy(),
-                                               config.odom_smoothing_s)
+            acc = acc - kinematic_acceleration(t, imu["wz"].to_numpy(), wheel_odom["t"].to_numpy(),
+                                               wheel_odom["v"].to_numpy(), config.odom_smoothing_s,
+                                               config.imu_position_m)
         return estimate_attitude(t, acc, imu[["wx", "wy", "wz"]].to_numpy(), config)
     except AttitudeError as err:
         raise AttitudeError(f"session {session}: {err}") from err

@@ -109,8 +109,8 @@ class SyncConfig:
                   "registration": ("mask_radius_m", "max_features", "min_inliers",
                                    "keyframe_overlap", "ransac_threshold_m"),
                   "offset": ("window_s", "coarse_step_s", "min_speed_mps", "min_motion_overlap",
-                             "min_frames", "max_residual_m", "max_heading_residual_deg", "max_stderr_s",
-                             "max_ambiguity")}
+                             "min_frames", "max_residual_m", "max_heading_residual_deg",
+                             "max_stderr_s", "max_ambiguity")}
         values: dict[str, Any] = {}
         for group, keys in groups.items():
             part = section.get(group) if isinstance(section, Mapping) else None
@@ -125,12 +125,13 @@ class SyncConfig:
         for name, value in values.items():
             if name == "marker_dictionary":
                 continue
-            integer = name in ("marker_id", "upsample", "max_features", "min_inliers", "min_frames")
-            ok = (not isinstance(value, bool) and isinstance(value, int if integer else (int, float))
-                  and (value >= 0 if name == "marker_id" else value > 0))
-            if not ok:
-                raise SyncError(f"params sync: {name} must be a {'n integer' if integer else ' number'}"
-                                f" > 0, got {value!r}")
+            integer = name in ("marker_id", "upsample", "max_features", "min_inliers",
+                               "min_frames")
+            kind = int if integer else (int, float)
+            if (isinstance(value, bool) or not isinstance(value, kind)
+                    or not (value >= 0 if name == "marker_id" else value > 0)):
+                what = "an integer" if integer else "a number"
+                raise SyncError(f"params sync: {name} must be {what} > 0, got {value!r}")
             values[name] = int(value) if integer else float(value)
         return cls(**values)
 
@@ -295,7 +296,8 @@ class GroundRegistration:
             return H
         return refined
 
-    def add(self, gray: np.ndarray, mask: np.ndarray, threshold_px: float) -> tuple[np.ndarray, int]:
+    def add(self, gray: np.ndarray, mask: np.ndarray,
+            threshold_px: float) -> tuple[np.ndarray, int]:
         """(3, 3) frame -> reference homography of the next frame, and its segment number."""
         keypoints, descriptors = self.orb.detectAndCompute(gray, mask)
         frame = _Frame(gray, mask, keypoints, descriptors, np.eye(3))
@@ -687,7 +689,8 @@ def estimate_offset(track: MarkerTrack, motion: RobotMotion, config: SyncConfig)
     rows = {c: _channel_rows(c, track, motion, grid[best], margin) for c in CHANNELS}
     rows = {c: r for c, r in rows.items() if len(r) >= config.min_frames}
     objective = _Objective(track, motion, pieces, rows, PRIOR_SIGMA)
-    limits = {"track": config.max_residual_m, "heading": math.radians(config.max_heading_residual_deg)}
+    limits = {"track": config.max_residual_m,
+              "heading": math.radians(config.max_heading_residual_deg)}
     dropped: dict[str, str] = {c: f"fewer than {config.min_frames} frames" for c in CHANNELS
                                if c not in rows}
     outliers, offset = 0, grid[best]
@@ -861,8 +864,9 @@ def sync_sessions(section: Mapping[str, Any], *, raw_dir: Path | None = None,
         sources = discover_sessions(raw_dir)
     except IngestError as err:
         raise SyncError(str(err)) from err
-    results = [sync_session(s.name, s.folder, interim_dir, config, progress) for s in sources
-               if (interim_dir / s.name).is_dir()]
+    ingested = [s for s in sources if (interim_dir / s.name).is_dir()]
+    results = [sync_session(s.name, s.folder, interim_dir, config)
+               for s in tqdm(ingested, desc="sync", unit="session", disable=not progress)]
     if not results:
         raise SyncError(f"no session of {raw_dir} has been ingested into {interim_dir}")
     write_sync_yaml(results, Path(output) if output is not None else paths.data_dir() / SYNC_FILE)

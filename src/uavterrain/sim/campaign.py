@@ -35,7 +35,7 @@ SESSION_SPACING_S = 3600.0
 #: cell size of the world rasters kept as sim truth: the features under a 1.5 m patch need no
 #: finer cells, and the full-resolution rasters (~0.3 GB per site) are rebuilt exactly from the
 #: recipe stored beside them (``build_site_world(site, WorldConfig, site_streams(seed, site)[0])``)
-TRUTH_RESOLUTION_M = 0.03
+TRUTH_RESOLUTION_M = 0.05
 CALIBRATION_MAX_SCALE = 4
 
 

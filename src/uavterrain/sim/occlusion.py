@@ -6,10 +6,10 @@ pixel looks at (and so its horizontal distance from the camera); the pixel sees 
 the real trace hits ground at that same point. The fraction of such pixels per distance bin is the
 measured visible-ground fraction, to compare with the gap probability
 
-    P_gap = exp(-G · LAD · L)      (L = path length inside the canopy, G = 0.5)
+    P_gap = exp(-G · ∫ LAD dl)      (along the pixel's path inside the canopy, G = 0.5)
 
-which for a canopy lower than the camera is SIM.md's exp(-G·Ω·LAI / cos θ) with Ω folded into the
-spatial variation of LAD.
+which over a uniform canopy lower than the camera is SIM.md's exp(-G·LAI / cos θ); clumping
+(Ω < 1) shows as the measured fraction exceeding the mean prediction.
 """
 
 from __future__ import annotations
@@ -30,10 +30,9 @@ SAME_POINT_M = 0.05
 
 @dataclass(frozen=True)
 class OcclusionSample:
-    distance_m: np.ndarray   # (N,) horizontal camera-to-ground-point distance of each pixel
-    visible: np.ndarray      # (N,) bool: the pixel sees that ground point
-    canopy_path_m: np.ndarray  # (N,) length of the pixel's path inside the canopy slab
-    lad: np.ndarray          # (N,) leaf-area density above the ground point, m^2/m^3
+    distance_m: np.ndarray     # (N,) horizontal camera-to-ground-point distance of each pixel
+    visible: np.ndarray        # (N,) bool: the pixel sees that ground point
+    optical_depth: np.ndarray  # (N,) ∫ LAD dl along the pixel's path inside the canopy, m^2/m^2
 
 
 def bare_world(world: World) -> World:
@@ -42,32 +41,45 @@ def bare_world(world: World) -> World:
     return replace(world, canopy_height_m=zeros, leaf_area_density=zeros.copy())
 
 
+def canopy_optical_depth(world: World, eye_m: np.ndarray, targets_m: np.ndarray,
+                         samples: int = 96) -> np.ndarray:
+    """(N,) ∫ LAD dl along the segments from ``eye_m`` (3,) to ``targets_m`` (N, 3), inside the
+    canopy slab [ground, ground + canopy height] of the world (midpoint rule)."""
+    frac = (np.arange(samples) + 0.5) / samples
+    points = eye_m[None, None, :] + frac[None, :, None] * (targets_m[:, None, :] - eye_m[None, None, :])
+    x, y, z = points[..., 0], points[..., 1], points[..., 2]
+    ok = world.contains(x, y)
+    xs, ys = np.where(ok, x, targets_m[:, None, 0]), np.where(ok, y, targets_m[:, None, 1])
+    ground = world.sample("height_m", xs, ys)
+    top = ground + world.sample("canopy_height_m", xs, ys)
+    lad = world.sample("leaf_area_density", xs, ys)
+    inside = ok & (z >= ground) & (z <= top)
+    step = np.linalg.norm(targets_m - eye_m[None, :], axis=1) / samples
+    return np.sum(np.where(inside, lad, 0.0), axis=1) * step
+
+
 def sample_visibility(rw: RenderWorld, rw_bare: RenderWorld, camera: PinholeCamera,
-                      T_world_cam: np.ndarray, scene: Scene = Scene()) -> OcclusionSample:
-    """Visibility of the canopy-free ground points of every pixel of one frame."""
+                      T_world_cam: np.ndarray, scene: Scene = Scene(),
+                      pixel_step: int = 3) -> OcclusionSample:
+    """Visibility of the canopy-free ground points of every ``pixel_step``-th pixel of a frame."""
     real = render_hits(rw, camera, T_world_cam, scene, max_subsamples=1)
     bare = render_hits(rw_bare, camera, T_world_cam, scene, max_subsamples=1)
-    ground = bare.kind == HitKind.GROUND
+    keep = np.zeros(bare.kind.shape, bool)
+    keep[::pixel_step, ::pixel_step] = True
+    ground = keep & (bare.kind == HitKind.GROUND)
     target = bare.point_m[ground].astype(np.float64)
     hit = real.point_m[ground].astype(np.float64)
     same = (real.kind[ground] == HitKind.GROUND) & (np.linalg.norm(hit - target, axis=1) < SAME_POINT_M)
     eye = np.asarray(T_world_cam, dtype=np.float64)[:3, 3]
-    world = rw.world
-    canopy = world.sample("canopy_height_m", target[:, 0], target[:, 1])
-    lad = world.sample("leaf_area_density", target[:, 0], target[:, 1])
-    ground_z = target[:, 2]
-    rise = eye[2] - ground_z
-    slant = np.linalg.norm(eye - target, axis=1)
-    # the fraction of the slant path below the canopy top at the target (the slab model)
-    inside = np.clip(canopy / np.maximum(rise, 1e-6), 0.0, 1.0)
-    return OcclusionSample(np.hypot(*(target[:, :2] - eye[:2]).T), same, inside * slant, lad)
+    depth = canopy_optical_depth(rw.world, eye, target)
+    return OcclusionSample(np.hypot(*(target[:, :2] - eye[:2]).T), same, depth)
 
 
 def visibility_curve(samples: list[OcclusionSample], edges_m: np.ndarray) -> pd.DataFrame:
     """Per distance bin: measured visible fraction, Beer–Lambert prediction, pixel count."""
     d = np.concatenate([s.distance_m for s in samples])
     vis = np.concatenate([s.visible for s in samples])
-    predicted = np.exp(-G_LEAF * np.concatenate([s.lad * s.canopy_path_m for s in samples]))
+    predicted = np.exp(-G_LEAF * np.concatenate([s.optical_depth for s in samples]))
     rows = []
     for lo, hi in zip(edges_m[:-1], edges_m[1:]):
         sel = (d >= lo) & (d < hi)
@@ -82,7 +94,7 @@ def visibility_curve(samples: list[OcclusionSample], edges_m: np.ndarray) -> pd.
 def nadir_visibility(samples: list[OcclusionSample]) -> dict[str, float]:
     """Whole-frame visible fraction of a nadir view, with its Beer–Lambert prediction."""
     vis = np.concatenate([s.visible for s in samples])
-    predicted = np.exp(-G_LEAF * np.concatenate([s.lad * s.canopy_path_m for s in samples]))
+    predicted = np.exp(-G_LEAF * np.concatenate([s.optical_depth for s in samples]))
     return {"visible_fraction": float(vis.mean()), "beer_lambert": float(predicted.mean()),
             "pixels": int(vis.size)}
 
