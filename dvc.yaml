@@ -70,3 +70,49 @@ stages:
       - reports/02_calibration.ipynb
       - figures/calibration.png
       - figures/calibration.pdf
+
+  sync:
+    cmd: python -m uavterrain.notebooks sync
+    deps:
+      - notebooks/03_sync.py
+      - data/interim
+      - data/raw
+      - src/uavterrain/attitude.py
+      - src/uavterrain/sync.py
+      - src/uavterrain/sessions.py
+      - src/uavterrain/geodesy.py
+      - src/uavterrain/geometry.py
+      - src/uavterrain/params.py
+      - src/uavterrain/paths.py
+      - src/uavterrain/plotting.py
+    params:
+      - sync
+    outs:
+      - data/attitude
+      - data/sync.yaml
+      - reports/03_sync.ipynb
+      - figures/attitude.png
+      - figures/attitude.pdf
+      - figures/sync.png
+      - figures/sync.pdf
+
+  sim_check:
+    cmd: python -m uavterrain.notebooks sim_check
+    deps:
+      - notebooks/99_sim_check.py
+      - data/raw
+      - data/sim_truth
+      - data/calibration.yaml
+      - data/attitude
+      - data/sync.yaml
+      - src/uavterrain/sim/check.py
+      - src/uavterrain/sim/truth.py
+      - src/uavterrain/params.py
+      - src/uavterrain/paths.py
+    params:
+      - sim_check
+    outs:
+      - reports/99_sim_check.ipynb
+    metrics:
+      - results/sim_check.json:
+          cache: false

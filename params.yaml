@@ -89,3 +89,25 @@ calibration:
   # tape accuracy used only where capture.yaml states none (its `measurement` block)
   tape_position_sigma_m: 0.005
   tape_yaw_sigma_deg: 0.5
+
+sync:
+  attitude:
+    madgwick_gain: 0.01          # beta, rad/s
+    init_window_s: 1.0           # robot at rest: initial gravity
+    accel_lowpass_hz: 1.0        # zero-phase; vibration is 10-30 Hz (0: off)
+    compensate_acceleration: true   # wheel-odom dv/dt, v*wz, lever arm
+    odom_smoothing_s: 0.25
+    imu_position_m: [0.30, 0.0, 0.55]   # IMU in base_link (URDF / Warthog deck)
+  marker: {dictionary: DICT_4X4_50, id: 0, side_m: 0.35, height_m: 0.83, upsample: 2}
+  registration: {mask_radius_m: 1.6, max_features: 1500, min_inliers: 20,
+                 keyframe_overlap: 0.6, ransac_threshold_m: 0.05}
+  offset: {window_s: 20.0, coarse_step_s: 0.1, min_speed_mps: 0.3, min_motion_overlap: 0.9,
+           min_frames: 8, max_residual_m: 0.25, max_heading_residual_deg: 5.0,
+           max_stderr_s: 0.05, max_ambiguity: 0.5}
+
+sim_check:
+  tolerances:                   # issue 4; a session the estimator itself reports failed is listed, not breached
+    camera_height_m: 0.01
+    camera_angle_deg: 0.3       # pitch and roll
+    attitude_rms_deg: 1.0       # roll and pitch, every session
+    clock_offset_s: 0.03        # drone clock offset, every session

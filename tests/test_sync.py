@@ -224,3 +224,14 @@ def test_marker_not_visible_is_a_reported_failure(rendered_campaign) -> None:
     assert hidden.status == "failed" and hidden.estimate is None
     assert hidden.frames_tracked == 0 and hidden.frames_total > 0
     assert f"detected in 0 of {hidden.frames_total} frames" in hidden.reason
+
+
+def test_params_yaml_sync_section_is_valid() -> None:
+    from uavterrain.attitude import AttitudeConfig
+    from uavterrain.params import load_params
+
+    params = load_params()
+    if "sync" not in params:
+        pytest.skip("params.yaml has no sync section yet")
+    SyncConfig.from_params(params["sync"])
+    AttitudeConfig.from_params(params["sync"]["attitude"])

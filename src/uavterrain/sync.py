@@ -336,7 +336,11 @@ class MarkerTrack:
 
     @property
     def angle_rad(self) -> np.ndarray:
-        """(N,) marker direction in the image (ENU-handed), NaN where not detected."""
+        """(N,) marker direction in the image (ENU-handed), NaN where not detected.
+
+        Deliberately not through the registration: the heading channel stays independent of it
+        (mapped onto the reference frame, it was no better on the simulated sites).
+        """
         return marker_angle_rad(self.corners_px)
 
     @property
@@ -381,10 +385,13 @@ def track_marker(video: DroneVideo, config: SyncConfig, progress: bool = False) 
         corners.append(np.full((4, 2), np.nan) if found is None else found)
         altitude.append(np.nan if found is None else height)
         if found is None:
-            points.append(np.full((2, 2), np.nan)), gsd.append(np.nan)
-            continue
-        points.append(cv2.perspectiveTransform(np.float64([[centre, principal]]), H_ref)[0])
-        gsd.append(height / f / _local_scale(H_ref, centre))
+            points.append(np.full((2, 2), np.nan))
+            gsd.append(np.nan)
+        else:
+            # the marker and the nadir in the segment's reference pixels; metres per reference
+            # pixel there from the marker's own depth
+            points.append(cv2.perspectiveTransform(np.float64([[centre, principal]]), H_ref)[0])
+            gsd.append(height / f / _local_scale(H_ref, centre))
     n = len(corners)
     if n == 0:
         raise SyncError(f"{video.path}: the video has no readable frame")

@@ -1,0 +1,49 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python (uavterrain)
+#     language: python
+#     name: uavterrain
+# ---
+
+# %% [markdown]
+# # 99 · The pipeline against the simulator's truth
+#
+# Every stage before this one saw only `data/raw/`, as it would see a real campaign. Here, and
+# only here, its estimates meet what the simulator knows: the ground camera's extrinsics from the
+# chessboard captures, the Madgwick roll and pitch, the drone's clock offset. The stage fails when
+# an error exceeds its tolerance (`params.yaml`, section `sim_check`). On real recordings there is
+# no truth, and it writes "not applicable".
+
+# %% tags=["parameters"]
+from uavterrain.params import load_section
+
+sim_check = load_section("sim_check")
+
+# %%
+import pandas as pd
+
+from uavterrain import paths
+from uavterrain.sim.check import raise_on_failure, run_checks, write_results
+
+results = run_checks(paths.ROOT, sim_check["tolerances"])
+write_results(paths.results_dir() / "sim_check.json", results)
+print("status:", results["status"])
+
+# %% [markdown]
+# ## Each estimate against the truth
+
+# %%
+table = pd.DataFrame(results.get("checks", []))
+table
+
+# %% [markdown]
+# A breached tolerance fails the stage here, after the table and the JSON are written, so the
+# numbers behind the failure can be read.
+
+# %%
+raise_on_failure(results)
