@@ -11,8 +11,7 @@ import yaml
 from rosbags.highlevel import AnyReader
 
 from uavterrain.geodesy import geodetic_to_enu
-from uavterrain.notebooks import run_stage
-from uavterrain.profiles import apply_profile, profile_params
+from uavterrain.profiles import profile_params
 from uavterrain.sim.campaign import record_campaign
 from uavterrain.sim.truth import read_world
 
@@ -92,21 +91,6 @@ def test_same_seed_same_messages_other_seed_other_world(campaign: Path, tmp_path
     world_a = read_world(campaign / "truth", "trails")
     world_b = read_world(tmp_path / "b" / "truth", "trails")
     assert not np.allclose(world_a.height_m, world_b.height_m)
-
-
-@pytest.mark.slow
-def test_simulate_stage_runs_under_the_smoke_profile(scratch_project: Path) -> None:
-    apply_profile("smoke", scratch_project)
-    report = run_stage("simulate", root=scratch_project)
-    assert report.is_file()
-    for name in ("sim_sites", "sim_signals"):
-        for suffix in (".png", ".pdf"):
-            assert (scratch_project / "figures" / f"{name}{suffix}").stat().st_size > 10_000
-    raw = scratch_project / "data" / "raw"
-    sessions = sorted(p.parent.name for p in raw.glob("*/session.yaml"))
-    assert sessions == sorted(profile_params("smoke")["sim"]["sites"])
-    assert len(list((raw / "calibration" / "images").glob("*.png"))) >= 6
-    assert (scratch_project / "data" / "sim_truth" / "README.md").is_file()
 
 
 def test_ground_camera_topics_match_the_zed_x_model(campaign: Path) -> None:

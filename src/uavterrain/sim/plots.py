@@ -20,11 +20,10 @@ SEGMENT_COLORS = {"straight": "#1b6ca8", "correction": "#e7298a", "turn": "#d95f
 def overview_image(world: World, max_pixels: int = 700) -> np.ndarray:
     """(h, w, 3) sRGB float image of the world from above: albedo (and canopy) × hillshade."""
     step = max(1, int(np.ceil(max(world.shape) / max_pixels)))
-    normals = world.normals()[::step, ::step]
-    shade = np.clip(normals @ SUN_ENU, 0.0, 1.0) * 0.8 + 0.2
-    canopy = world.canopy_height_m[::step, ::step] > 0.0
-    colour = np.where(canopy[..., None], world.canopy_albedo[::step, ::step],
-                      world.albedo[::step, ::step])
+    coarse = world.downsampled(step)
+    shade = np.clip(coarse.normals() @ SUN_ENU, 0.0, 1.0) * 0.8 + 0.2
+    canopy = coarse.canopy_height_m > 0.0
+    colour = np.where(canopy[..., None], coarse.canopy_albedo, coarse.albedo)
     linear = np.clip(colour * shade[..., None] * 2.2, 0.0, 1.0)
     return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
 

@@ -1,0 +1,54 @@
+"""The main job end to end: `dvc repro` of the whole pipeline on the smoke profile.
+
+The project's pipeline files are copied into a scratch DVC repository, the smoke profile is
+applied the documented way, and DVC runs every stage; this checks dvc.yaml's dependencies and
+outputs as much as the notebooks.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from uavterrain.profiles import apply_profile
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_dvc_repro_runs_every_stage_on_the_smoke_profile(tmp_path: Path,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    root = tmp_path / "project"
+    root.mkdir()
+    for name in ("dvc.yaml", "params.yaml", ".dvcignore"):
+        shutil.copy(REPO / name, root / name)
+    for folder in ("profiles", "notebooks", "src"):
+        shutil.copytree(REPO / folder, root / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.delenv("UAVTERRAIN_ROOT", raising=False)
+    # dvc runs each stage's `python -m …` through the shell: the environment's python first
+    monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}:{os.environ['PATH']}")
+    dvc = [sys.executable, "-m", "dvc"]
+    subprocess.run(dvc + ["init", "--no-scm", "-q"], cwd=root, check=True)
+    subprocess.run(dvc + ["config", "core.analytics", "false"], cwd=root, check=True)
+    apply_profile("smoke", root)
+    run = subprocess.run(dvc + ["repro"], cwd=root, capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    stages = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]
+    lock = yaml.safe_load((root / "dvc.lock").read_text())["stages"]
+    assert set(lock) == set(stages)
+    for name, stage in stages.items():
+        for out in stage.get("outs", []) + stage.get("metrics", []):
+            path = next(iter(out)) if isinstance(out, dict) else out
+            assert (root / path).exists(), f"{name}: {path} missing"
+    check = json.loads((root / "results" / "sim_check.json").read_text())
+    assert check["status"] == "passed", check.get("failed")
+    # a second repro has nothing to do: every stage's inputs are what the lock recorded
+    again = subprocess.run(dvc + ["status"], cwd=root, capture_output=True, text=True, check=True)
+    assert "changed" not in again.stdout, again.stdout
