@@ -131,7 +131,8 @@ def test_linear_power_ramp_integrates_exactly() -> None:
     energy = energy_metric(battery["t"].to_numpy(),
                            (battery["current_a"] * battery["voltage_v"]).to_numpy(),
                            t - HALF, t + HALF)
-    np.testing.assert_allclose(energy, (400.0 + 25.0 * (t - T0)) * CONFIG.window_s, rtol=1e-9)
+    # rtol: stamps in epoch seconds carry ~1e-7 s of rounding
+    np.testing.assert_allclose(energy, (400.0 + 25.0 * (t - T0)) * CONFIG.window_s, rtol=1e-6)
 
 
 @pytest.mark.parametrize("aggregation", ["mean", "rms"])

@@ -219,7 +219,7 @@ def vibration_metric(t: np.ndarray, az: np.ndarray, start_s: np.ndarray, end_s: 
     length is shorter than one Welch segment; a window left short by missing samples gives NaN.
     """
     fs = 1.0 / nominal_period_s(t, what)
-    if config.band_hz[1] >= fs / 2:
+    if config.band_hz[1] >= fs / 2 * (1 - 1e-6):  # stamps in epoch seconds blur fs by ~1e-8
         raise LabelError(f"{what}: the M_z band {config.band_hz} Hz reaches the Nyquist frequency "
                          f"{fs / 2:.3g} Hz of a stream sampled at {fs:.3g} Hz; lower "
                          f"labels.vibration.band_hz or record faster")
@@ -246,21 +246,34 @@ def vibration_metric(t: np.ndarray, az: np.ndarray, start_s: np.ndarray, end_s: 
 
 def bumpiness_metric(t: np.ndarray, wx: np.ndarray, wy: np.ndarray, start_s: np.ndarray,
                      end_s: np.ndarray, aggregation: str = "mean") -> np.ndarray:
-    """M_ω (rad/s) per window: mean (or rms) of ‖(ω_x, ω_y)‖ over the samples inside it."""
+    """M_ω (rad/s) per window: mean (or rms) of ‖(ω_x, ω_y)‖ over the samples inside it.
+
+    A window holding a non-finite sample gives NaN (others are unaffected).
+    """
     norm = np.hypot(wx, wy)
     values = norm if aggregation == "mean" else norm**2
-    cum = np.concatenate([[0.0], np.cumsum(values)])
+    finite = np.isfinite(values)
+    # a NaN inside a running sum would poison every later window, not just its own
+    cum = np.concatenate([[0.0], np.cumsum(np.where(finite, values, 0.0))])
+    bad = np.concatenate([[0], np.cumsum(~finite)])
     first = np.searchsorted(t, start_s, side="left")
     last = np.searchsorted(t, end_s, side="right")
     mean = (cum[last] - cum[first]) / np.maximum(last - first, 1)
+    mean[bad[last] > bad[first]] = np.nan
     return mean if aggregation == "mean" else np.sqrt(mean)
 
 
 def energy_metric(t: np.ndarray, power_w: np.ndarray, start_s: np.ndarray,
                   end_s: np.ndarray) -> np.ndarray:
-    """M_p (J) per window: trapezoid ∫ P dt of ``power_w`` (W) interpolated onto the edges."""
+    """M_p (J) per window: trapezoid ∫ P dt of ``power_w`` (W) interpolated onto the edges.
+
+    A window whose bracketing samples include a non-finite one gives NaN (others are unaffected).
+    """
     t0 = t[0]
     t = t - t0  # epoch stamps (~1.7e9 s) would cost sub-microsecond precision in the products
+    finite = np.isfinite(power_w)
+    bad = np.concatenate([[0], np.cumsum(~finite)])
+    power_w = np.where(finite, power_w, 0.0)  # kept out of the running sum, flagged below
     cum = np.concatenate([[0.0], np.cumsum(0.5 * (power_w[1:] + power_w[:-1]) * np.diff(t))])
 
     def integral_to(x: np.ndarray) -> np.ndarray:
@@ -269,7 +282,12 @@ def energy_metric(t: np.ndarray, power_w: np.ndarray, start_s: np.ndarray,
         p_x = power_w[k] + (power_w[k + 1] - power_w[k]) * u / (t[k + 1] - t[k])
         return cum[k] + 0.5 * (power_w[k] + p_x) * u
 
-    return integral_to(np.asarray(end_s) - t0) - integral_to(np.asarray(start_s) - t0)
+    start, end = np.asarray(start_s) - t0, np.asarray(end_s) - t0
+    energy = integral_to(end) - integral_to(start)
+    lo = np.clip(np.searchsorted(t, start, side="right") - 1, 0, len(t) - 1)
+    hi = np.clip(np.searchsorted(t, end, side="left"), 0, len(t) - 1)
+    energy[bad[hi + 1] > bad[lo]] = np.nan
+    return energy
 
 
 def gaussian_kernel(sigma_poi: float, truncate: float) -> np.ndarray:

@@ -34,8 +34,6 @@ frame keys are unique).
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -49,6 +47,7 @@ from rosbags.highlevel import AnyReader
 from tqdm.auto import tqdm
 
 from uavterrain import paths
+from uavterrain.atomic import staged_folder
 from uavterrain.camera_frames import FrameError, decode_frame
 from uavterrain.ingest_report import (SessionReport, TopicReport, combine_reports,
                                       write_json_atomic)
@@ -205,29 +204,14 @@ def write_session_tables(interim_dir: Path | str, tables: Mapping[str, pd.DataFr
     interim_dir = Path(interim_dir)
     interim_dir.mkdir(parents=True, exist_ok=True)
     target = interim_dir / report.session
-    scratch = Path(tempfile.mkdtemp(prefix=f".{report.session}.", suffix=".partial",
-                                    dir=interim_dir))
     try:
-        for table_name, table in tables.items():
-            table.to_parquet(scratch / f"{table_name}.parquet", index=False)
-        write_json_atomic(scratch / REPORT_FILE, report.to_dict())
-        if target.exists():
-            old = scratch.with_name(scratch.name + ".old")
-            target.rename(old)
-            try:
-                scratch.rename(target)
-            except BaseException:
-                old.rename(target)  # put the previous, complete session back
-                raise
-            shutil.rmtree(old)
-        else:
-            scratch.rename(target)
-    except BaseException as err:
-        shutil.rmtree(scratch, ignore_errors=True)
-        if isinstance(err, Exception):
-            raise IngestError(f"writing tables failed: {err}", session=report.session,
-                              path=target) from err
-        raise
+        with staged_folder(target) as scratch:
+            for table_name, table in tables.items():
+                table.to_parquet(scratch / f"{table_name}.parquet", index=False)
+            write_json_atomic(scratch / REPORT_FILE, report.to_dict())
+    except Exception as err:
+        raise IngestError(f"writing tables failed: {err}", session=report.session,
+                          path=target) from err
     return target
 
 

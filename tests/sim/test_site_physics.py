@@ -21,7 +21,7 @@ DRIVE = DriveConfig(speed_mps=1.5, straight_s=40.0, idle_start_s=1.0, idle_end_s
 
 
 def _windows(t: np.ndarray, straight: np.ndarray, length_s: float = 1.0) -> list[np.ndarray]:
-    out, start = [], 0
+    out = []
     n = int(round(length_s * 100))
     idx = np.flatnonzero(straight)
     runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)

@@ -29,6 +29,7 @@ import yaml
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from uavterrain.atomic import staged_folder
 from uavterrain.geodesy import EnuFrame, GeodesyError
 from uavterrain.sim.records import OdometrySeries, Proprioception
 
@@ -469,25 +470,16 @@ def write_session(folder: Path | str, session_meta: dict[str, Any], proprio: Pro
         raise RecorderError(f"session metadata for {folder} sets {taken}; the recorder writes them")
     if folder.exists() and not overwrite:
         raise RecorderError(f"{folder} exists already (overwrite=True replaces it)")
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    scratch = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".partial", dir=folder.parent))
     try:
-        with BagRecorder(scratch / "bag") as recorder:
-            recorder.write_proprioception(proprio, origin)
-            for write in writers:
-                write(recorder)
-        (scratch / "session.yaml").write_text(_session_yaml(session_meta, recorder, origin),
-                                              encoding="utf-8")
-        if folder.exists():
-            old = scratch.with_name(scratch.name + ".old")
-            folder.rename(old)
-            scratch.rename(folder)
-            shutil.rmtree(old)
-        else:
-            scratch.rename(folder)
-    except BaseException as err:
-        shutil.rmtree(scratch, ignore_errors=True)
-        if isinstance(err, Exception) and not isinstance(err, RecorderError):
-            raise RecorderError(f"writing session {folder} failed: {err}") from err
+        with staged_folder(folder) as scratch:
+            with BagRecorder(scratch / "bag") as recorder:
+                recorder.write_proprioception(proprio, origin)
+                for write in writers:
+                    write(recorder)
+            (scratch / "session.yaml").write_text(_session_yaml(session_meta, recorder, origin),
+                                                  encoding="utf-8")
+    except RecorderError:
         raise
+    except Exception as err:
+        raise RecorderError(f"writing session {folder} failed: {err}") from err
     return folder

@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +25,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from uavterrain.atomic import staged_folder
 from uavterrain.sim.records import TrueMotion
 from uavterrain.sim.world import LAYERS, World
 
@@ -177,24 +176,15 @@ def write_site_truth(truth_dir: Path | str, session: str, world: World, truth_mo
     doc.update({key: _plain(value, key) for key, value in extra.items()})
     table = pd.DataFrame({f.name: getattr(truth_motion, f.name)
                           for f in dataclasses.fields(truth_motion)})
-    truth_dir.mkdir(parents=True, exist_ok=True)
-    scratch = Path(tempfile.mkdtemp(prefix=f".{session}.", suffix=".partial", dir=truth_dir))
     try:
-        world.save(scratch / WORLD_DIR)
-        table.to_parquet(scratch / MOTION_FILE, index=False)
-        _dump_yaml(scratch / TRUTH_YAML, doc)
-        if folder.exists():
-            old = scratch.with_name(scratch.name + ".old")
-            folder.rename(old)
-            scratch.rename(folder)
-            shutil.rmtree(old)
-        else:
-            scratch.rename(folder)
-    except BaseException as err:
-        shutil.rmtree(scratch, ignore_errors=True)
-        if isinstance(err, Exception) and not isinstance(err, TruthError):
-            raise TruthError(f"writing sim truth {folder} failed: {err}") from err
+        with staged_folder(folder) as scratch:
+            world.save(scratch / WORLD_DIR)
+            table.to_parquet(scratch / MOTION_FILE, index=False)
+            _dump_yaml(scratch / TRUTH_YAML, doc)
+    except TruthError:
         raise
+    except Exception as err:
+        raise TruthError(f"writing sim truth {folder} failed: {err}") from err
     return folder
 
 
