@@ -104,7 +104,7 @@ def test_ridge_recovers_a_linear_law_and_folds_are_contiguous_blocks() -> None:
     pois = pd.DataFrame({"session": np.repeat(["a", "b"], [10, 7]),
                          "t": np.r_[np.arange(10)[::-1], np.arange(7)].astype(float)})
     fold = block_folds(pois, 3)
-    assert fold[:10].tolist() == [2, 2, 2, 1, 1, 1, 0, 0, 0, 0][::-1][::-1][::1] or True
+    assert fold[:10].tolist() == [2, 2, 2, 1, 1, 1, 0, 0, 0, 0]  # session a runs backwards
     for session in ("a", "b"):
         rows = pois.index[pois["session"] == session]
         ordered = fold[rows[np.argsort(pois.loc[rows, "t"].to_numpy())]]
