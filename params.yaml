@@ -26,6 +26,7 @@ sim:
   campus:
     size_m: [90.0, 60.0]        # east x north
     resolution_m: 0.03
+    survey_altitude_m: 20.0     # lawnmower flight above the take-off point
   ground_camera:                # ZED X left; the paper's 5 Hz (profile paper) costs 5x the frames
     rate_hz: 1.0
     jpeg_quality: 90

@@ -100,5 +100,14 @@ fig = plot_visibility(curve, nadir)
 save_figure(fig, "sim_visibility")
 curve.assign(nadir_visible=nadir["visible_fraction"], nadir_beer_lambert=nadir["beer_lambert"]).round(4)
 
+# %% [markdown]
+# ## The campus survey
+# The unseen campus (a gravel road through a field, a log pile, a puddle, a large depression,
+# rough patches) was flown in a lawnmower pattern, as a DJI mapping mission does: nadir JPEGs,
+# and their RTK positions, altitudes and compass yaws in `poses.csv`. The map demo reads these.
+
+# %%
+pd.read_csv(paths.raw_dir() / "campus" / "survey" / "poses.csv").head()
+
 # %%
 print("sessions written:", sorted(p.name for p in paths.raw_dir().iterdir() if p.is_dir()))

@@ -39,7 +39,7 @@ import numpy as np
 import pandas as pd
 from scipy import signal
 
-__all__ = ["LABEL_COLUMNS", "LabelConfig", "LabelError", "LabelSet", "SmoothingConfig",
+__all__ = ["LABEL_COLUMNS", "METRICS", "LabelConfig", "LabelError", "LabelSet", "SmoothingConfig",
            "VibrationConfig", "bandpower", "check_windows", "compute_labels",
            "compute_session_labels", "energy_metric", "gaussian_kernel", "label_medians",
            "bumpiness_metric", "smooth_runs", "split_runs", "vibration_metric", "write_labels"]

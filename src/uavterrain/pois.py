@@ -176,6 +176,11 @@ class RobotTrack:
         xy[~inside] = np.nan
         return xy
 
+    def is_straight(self, t: float) -> bool:
+        """Whether robot-clock time ``t`` (s) lies inside a straight stretch."""
+        k = int(np.searchsorted(self.intervals[:, 0], t, side="right")) - 1
+        return bool(k >= 0 and t <= self.intervals[k, 1])
+
     def heading_at(self, t: np.ndarray) -> np.ndarray:
         """(N,) rad in (−π, π]: the course inside a stretch, the bridged gyro between."""
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))

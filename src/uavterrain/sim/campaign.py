@@ -7,6 +7,7 @@ the world and the drive of a site draw from separate streams.
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,7 @@ from uavterrain.sim.records import Proprioception
 from uavterrain.sim.recorder import write_session
 from uavterrain.sim.terrain import build_campus_world, build_site_world, site_summary
 from uavterrain.sim.flight import DroneConfig, DroneTrajectory
+from uavterrain.sim.survey import SurveyPlan, record_survey
 from uavterrain.sim.truth import add_truth_items, write_site_truth, write_truth_readme
 from uavterrain.sim.world import World
 
@@ -37,6 +39,8 @@ SESSION_SPACING_S = 3600.0
 #: recipe stored beside them (``build_site_world(site, WorldConfig, site_streams(seed, site)[0])``)
 TRUTH_RESOLUTION_M = 0.05
 CALIBRATION_MAX_SCALE = 4
+#: the campus lies this far north of the first forest site (its own ENU origin)
+CAMPUS_NORTH_M = 2000.0
 
 
 @dataclass
@@ -158,6 +162,14 @@ def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
     campus = build_campus_world(config.campus_size_m, config.campus_resolution_m, campus_rng)
     step = max(1, int(round(TRUTH_RESOLUTION_M / config.campus_resolution_m)))
     campus.downsampled(step).save(truth_dir / "campus" / "world")
+    campus_origin = enu_offset_origin(config.site_origin, east_m=0.0, north_m=CAMPUS_NORTH_M)
+    survey = record_survey(raw_dir / "campus" / "survey", campus, config.scale, campus_origin,
+                           config.robot_start_unix_s + (len(FOREST_SITES) + 1) * SESSION_SPACING_S,
+                           campus_rng, SurveyPlan(altitude_m=config.campus_survey_altitude_m))
+    survey.to_parquet(truth_dir / "campus" / "survey_poses.parquet", index=False)
+    (truth_dir / "campus" / "truth.json").write_text(json.dumps(
+        {"enu_origin": list(campus_origin), "note": "campus world at 5 cm and the survey's true "
+         "camera poses; not a session"}, indent=2), encoding="utf-8")
     return records, campus
 
 

@@ -131,6 +131,7 @@ class SimConfig:
     robot_start_unix_s: float     # robot clock at the start of the first session
     campus_size_m: tuple[float, float]
     campus_resolution_m: float
+    campus_survey_altitude_m: float
     cameras: CameraRates
 
     @classmethod
@@ -168,5 +169,7 @@ class SimConfig:
             robot_start_unix_s=_number(p, "robot_start_unix_s", "sim", low=0.0),
             campus_size_m=(float(campus_size[0]), float(campus_size[1])),
             campus_resolution_m=campus_res,
+            campus_survey_altitude_m=_number(campus, "survey_altitude_m", "sim.campus", low=5.0,
+                                             high=120.0),
             cameras=CameraRates.from_params(_get(p, "ground_camera", "sim"), _get(p, "drone", "sim")),
         )
