@@ -35,7 +35,8 @@ DEFAULT_LABELS = {
 }
 
 
-def synthetic_dataset(rng: np.random.Generator, pois_per_session: int = 500, duration_s: float = 140.0):
+def synthetic_dataset(rng: np.random.Generator, pois_per_session: int = 500,
+                      duration_s: float = 140.0):
     tables, pois = {}, []
     for k, session in enumerate(SESSIONS):
         t0 = 1.6934e9 + 3600.0 * k
@@ -65,8 +66,8 @@ def rtk_pois(session: str, spacing_m: float = 0.30) -> pd.DataFrame:
     t = t[np.min(np.abs(t[:, None] - bad[None]), axis=1) > 0.6]
     return pd.DataFrame({"poi_id": [f"{session}-{i:05d}" for i in range(len(t))],
                          "session": session, "terrain": session, "t": t,
-                         "x": np.interp(t, rtk["t"], xy[:, 0]), "y": np.interp(t, rtk["t"], xy[:, 1]),
-                         "heading": 0.0})
+                         "x": np.interp(t, rtk["t"], xy[:, 0]),
+                         "y": np.interp(t, rtk["t"], xy[:, 1]), "heading": 0.0})
 
 
 def data_dataset():
@@ -108,8 +109,8 @@ def main() -> None:
     config = LabelConfig.from_params(section)
     tables, pois = (synthetic_dataset(np.random.default_rng(0)) if args.source == "synthetic"
                     else data_dataset())
-    read = lambda session, name: tables[session][name]  # noqa: E731
-    labels_s = median_time(lambda: compute_labels(pois, config, read), args.repeat)
+    labels_s = median_time(lambda: compute_labels(pois, config, lambda s, n: tables[s][n]),
+                           args.repeat)
     welch_s = median_time(lambda: bare_welch_loop(tables, pois, config), args.repeat)
     n = len(pois)
     print(f"{args.source}: {pois['session'].nunique()} sessions, {n} POIs, window "

@@ -52,7 +52,7 @@ import pandas as pd
 from IPython.display import display
 
 from uavterrain import paths
-from uavterrain.labels import (METRICS, LabelConfig, compute_labels, label_medians,
+from uavterrain.labels import (METRICS, LabelConfig, compute_labels, median_by_terrain,
                                write_labels)
 from uavterrain.plotting import TERRAIN_COLORS, save_figure, use_style
 from uavterrain.recordings import read_table
@@ -137,13 +137,13 @@ save_figure(fig, "labels_distributions")
 # Smoothed and raw; `power_w` is $M_p / 2\alpha$, the mean electrical power over a window.
 
 # %%
-medians = label_medians(result.labels, pois)
+medians = median_by_terrain(result.labels, pois)
 medians["power_w"] = medians["m_p"] / config.window_s
 display(medians.round(4))
-display(label_medians(result.labels, pois, suffix="_raw").round(4))
+display(median_by_terrain(result.labels, pois, suffix="_raw").round(4))
 summary = {
     "window_s": config.window_s,
-    "pois": int(len(pois)), "labelled": int(len(result.labels)),
+    "pois": len(pois), "labelled": len(result.labels),
     "dropped": {f"{r.session}/{r.reason}": int(r.pois) for r in result.drop_counts().itertuples()},
     "medians": {t: {k: float(v) for k, v in row.items()} for t, row in medians.iterrows()},
 }

@@ -1,4 +1,4 @@
-"""Terrain labels against analytic signals: bandpower, energy, rate norms, gaps, smoothing."""
+"""Terrain labels against analytic signals: integrate_band, energy, rate norms, gaps, smoothing."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import pandas as pd
 import pytest
 import yaml
 
-from uavterrain.labels import (LABEL_COLUMNS, LabelConfig, LabelError, bandpower,
-                               bumpiness_metric, compute_labels, energy_metric, gaussian_kernel,
-                               label_medians, smooth_runs, split_runs, vibration_metric,
+from uavterrain.labels import (LABEL_COLUMNS, LabelConfig, LabelError, compute_bumpiness,
+                               compute_energy, compute_labels, compute_vibration, integrate_band,
+                               make_gaussian_kernel, median_by_terrain, smooth_runs, split_runs,
                                write_labels)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -75,8 +75,8 @@ def test_in_band_sinusoid_gives_analytic_bandpower(f0_hz: float, rule: str) -> N
     imu, _ = streams(az=lambda t: 9.81 + amplitude * np.sin(2 * np.pi * f0_hz * t + 0.4))
     t = T0 + random_times(np.random.default_rng(1))
     config = with_params(vibration__integration=rule).vibration
-    b = np.expm1(vibration_metric(imu["t"].to_numpy(), imu["az"].to_numpy(), t - HALF, t + HALF,
-                                  config))
+    b = np.expm1(compute_vibration(imu["t"].to_numpy(), imu["az"].to_numpy(), t - HALF,
+                                   t + HALF, config))
     np.testing.assert_allclose(b, amplitude**2 / 2, rtol=0.05)
 
 
@@ -85,8 +85,8 @@ def test_out_of_band_sinusoid_gives_almost_nothing(f0_hz: float) -> None:
     amplitude = 1.5
     imu, _ = streams(az=lambda t: 9.81 + amplitude * np.sin(2 * np.pi * f0_hz * t + 0.4))
     t = T0 + random_times(np.random.default_rng(2))
-    b = np.expm1(vibration_metric(imu["t"].to_numpy(), imu["az"].to_numpy(), t - HALF, t + HALF,
-                                  CONFIG.vibration))
+    b = np.expm1(compute_vibration(imu["t"].to_numpy(), imu["az"].to_numpy(), t - HALF,
+                                   t + HALF, CONFIG.vibration))
     assert np.all(b < 0.01 * amplitude**2 / 2)
 
 
@@ -94,8 +94,8 @@ def test_bandpower_of_flat_psd_is_height_times_width() -> None:
     f = np.linspace(0.0, 50.0, 51)
     psd = np.full((2, len(f)), 0.2)
     for rule, width in (("trapezoid", 29.0), ("rectangle", 30.0)):  # 30 bins centred in band
-        np.testing.assert_allclose(bandpower(f, psd, (1.0, 30.0), rule), 0.2 * width)
-    np.testing.assert_allclose(bandpower(f, psd, (1.5, 29.5), "trapezoid"), 0.2 * 28.0)
+        np.testing.assert_allclose(integrate_band(f, psd, (1.0, 30.0), rule), 0.2 * width)
+    np.testing.assert_allclose(integrate_band(f, psd, (1.5, 29.5), "trapezoid"), 0.2 * 28.0)
 
 
 @pytest.mark.parametrize("imu_hz", [50.0, 60.0])
@@ -103,8 +103,8 @@ def test_band_beyond_nyquist_is_a_clear_error(imu_hz: float) -> None:
     imu, _ = streams(imu_hz=imu_hz)
     t = np.array([T0 + 10.0])
     with pytest.raises(LabelError, match=r"Nyquist frequency .* sampled at"):
-        vibration_metric(imu["t"].to_numpy(), imu["az"].to_numpy(), t - HALF, t + HALF,
-                         CONFIG.vibration)
+        compute_vibration(imu["t"].to_numpy(), imu["az"].to_numpy(), t - HALF, t + HALF,
+                          CONFIG.vibration)
 
 
 def test_window_shorter_than_a_welch_segment_is_a_clear_error() -> None:
@@ -112,15 +112,15 @@ def test_window_shorter_than_a_welch_segment_is_a_clear_error() -> None:
     t = np.array([T0 + 10.0])
     config = with_params(speed_mps=3.0).vibration  # 0.51 s windows: 50 samples < nperseg
     with pytest.raises(LabelError, match="nperseg"):
-        vibration_metric(imu["t"].to_numpy(), imu["az"].to_numpy(), t - 0.25, t + 0.25, config)
+        compute_vibration(imu["t"].to_numpy(), imu["az"].to_numpy(), t - 0.25, t + 0.25, config)
 
 
 def test_constant_power_gives_power_times_window_for_any_placement() -> None:
     _, battery = streams(power_w=812.5)
     t = T0 + 5.0 + np.random.default_rng(3).uniform(0, 0.1, 200)  # every sub-sample phase
-    energy = energy_metric(battery["t"].to_numpy(),
-                           (battery["current_a"] * battery["voltage_v"]).to_numpy(),
-                           t - HALF, t + HALF)
+    energy = compute_energy(battery["t"].to_numpy(),
+                            (battery["current_a"] * battery["voltage_v"]).to_numpy(),
+                            t - HALF, t + HALF)
     np.testing.assert_allclose(energy, 812.5 * CONFIG.window_s, rtol=0.01)
     assert np.ptp(energy) < 1e-6 * energy.mean()  # exact, not merely within 1 %
 
@@ -128,9 +128,9 @@ def test_constant_power_gives_power_times_window_for_any_placement() -> None:
 def test_linear_power_ramp_integrates_exactly() -> None:
     _, battery = streams(power_w=lambda t: 400.0 + 25.0 * t)
     t = T0 + np.random.default_rng(4).uniform(3, 50, 50)
-    energy = energy_metric(battery["t"].to_numpy(),
-                           (battery["current_a"] * battery["voltage_v"]).to_numpy(),
-                           t - HALF, t + HALF)
+    energy = compute_energy(battery["t"].to_numpy(),
+                            (battery["current_a"] * battery["voltage_v"]).to_numpy(),
+                            t - HALF, t + HALF)
     # rtol: stamps in epoch seconds carry ~1e-7 s of rounding
     np.testing.assert_allclose(energy, (400.0 + 25.0 * (t - T0)) * CONFIG.window_s, rtol=1e-6)
 
@@ -139,22 +139,22 @@ def test_linear_power_ramp_integrates_exactly() -> None:
 def test_constant_roll_pitch_rates_give_their_norm(aggregation: str) -> None:
     imu, _ = streams(wx=0.03, wy=-0.04)
     t = T0 + random_times(np.random.default_rng(5))
-    m = bumpiness_metric(imu["t"].to_numpy(), imu["wx"].to_numpy(), imu["wy"].to_numpy(),
-                         t - HALF, t + HALF, aggregation)
+    m = compute_bumpiness(imu["t"].to_numpy(), imu["wx"].to_numpy(), imu["wy"].to_numpy(),
+                          t - HALF, t + HALF, aggregation)
     np.testing.assert_allclose(m, 0.05, rtol=1e-9)
 
 
 def test_kernel_is_the_hand_computed_sampled_gaussian() -> None:
     # sigma = 0.5 POI steps: exp(-k²/(2·0.25)) = 1, e^-2, e^-8 at k = 0, 1, 2
     raw = np.array([np.exp(-8), np.exp(-2), 1.0, np.exp(-2), np.exp(-8)])
-    np.testing.assert_allclose(gaussian_kernel(0.5, 4.0), raw / raw.sum())
-    np.testing.assert_allclose(gaussian_kernel(0.5, 4.0)[1:4], [0.106450, 0.786570, 0.106450],
-                               atol=1e-6)
-    assert gaussian_kernel(0.0, 4.0).tolist() == [1.0]
+    np.testing.assert_allclose(make_gaussian_kernel(0.5, 4.0), raw / raw.sum())
+    np.testing.assert_allclose(make_gaussian_kernel(0.5, 4.0)[1:4],
+                               [0.106450, 0.786570, 0.106450], atol=1e-6)
+    assert make_gaussian_kernel(0.0, 4.0).tolist() == [1.0]
 
 
 def test_smoothing_conserves_a_constant_and_matches_the_kernel_inside_a_run() -> None:
-    kernel = gaussian_kernel(0.5, 4.0)
+    kernel = make_gaussian_kernel(0.5, 4.0)
     runs = np.repeat([0, 1], [12, 5])
     np.testing.assert_allclose(smooth_runs(np.full(17, 3.7), runs, kernel), 3.7)
     impulse = np.zeros(17)
@@ -245,7 +245,7 @@ def test_nan_samples_and_windows_off_the_recording_are_dropped_with_their_reason
     battery.loc[100, "voltage_v"] = np.nan
     pois = straight_pois([0.2, 10.0, 14.99, 15.0, 20.0, 29.8])
     dropped = compute_labels(pois, CONFIG, reader({"s1": (imu, battery)})).dropped
-    reasons = dict(zip(dropped["poi_id"], dropped["reason"]))
+    reasons = dict(zip(dropped["poi_id"], dropped["reason"], strict=True))
     assert reasons == {"s1-0000": "outside_recording", "s1-0002": "imu_nan",
                        "s1-0003": "imu_nan", "s1-0005": "outside_recording",
                        "s1-0001": "battery_nan"}
@@ -258,7 +258,7 @@ def test_several_sessions_keep_input_order_and_medians_per_terrain() -> None:
                       straight_pois([5, 6, 7], "a", "trails")]).sample(frac=1, random_state=1)
     result = compute_labels(pois, CONFIG, reader({"a": (quiet, q_bat), "b": (rough, r_bat)}))
     assert result.labels["poi_id"].tolist() == pois["poi_id"].tolist()
-    medians = label_medians(result.labels, pois)
+    medians = median_by_terrain(result.labels, pois)
     assert medians.loc["vegetation", "m_p"] == pytest.approx(1500 * CONFIG.window_s)
     assert medians.loc["vegetation", "m_z"] == pytest.approx(np.log1p(0.5), rel=0.05)
     assert medians.loc["trails", "m_z"] < 1e-6 and medians["pois"].tolist() == [3, 3]

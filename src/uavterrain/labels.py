@@ -40,9 +40,10 @@ import pandas as pd
 from scipy import signal
 
 __all__ = ["LABEL_COLUMNS", "METRICS", "LabelConfig", "LabelError", "LabelSet", "SmoothingConfig",
-           "VibrationConfig", "bandpower", "check_windows", "compute_labels",
-           "compute_session_labels", "energy_metric", "gaussian_kernel", "label_medians",
-           "bumpiness_metric", "smooth_runs", "split_runs", "vibration_metric", "write_labels"]
+           "VibrationConfig", "check_windows", "compute_bumpiness", "compute_energy",
+           "compute_labels", "compute_session_labels", "compute_vibration", "integrate_band",
+           "make_gaussian_kernel", "median_by_terrain", "smooth_runs", "split_runs",
+           "write_labels"]
 
 METRICS = ("m_z", "m_omega", "m_p")
 LABEL_COLUMNS = ("poi_id", *METRICS, *(f"{m}_raw" for m in METRICS))
@@ -158,7 +159,7 @@ class LabelConfig:
                    SmoothingConfig.from_params(p["smoothing"]))
 
 
-def nominal_period_s(t: np.ndarray, what: str) -> float:
+def estimate_period_s(t: np.ndarray, what: str) -> float:
     """Median stamp interval (s) of an increasing stream; LabelError when it is not one."""
     dt = np.diff(t)
     if len(t) < 2 or not np.all(dt > 0):
@@ -173,7 +174,7 @@ def check_windows(t: np.ndarray, finite: np.ndarray, start_s: np.ndarray, end_s:
     ``t`` (s) increasing, ``finite`` (N,) bool per sample. The intervals checked are those from the
     last sample at or before ``start_s`` to the first at or after ``end_s``.
     """
-    period = nominal_period_s(t, "stream")
+    period = estimate_period_s(t, "stream")
     lo = np.searchsorted(t, start_s, side="right") - 1
     hi = np.searchsorted(t, end_s, side="left")
     outside = (lo < 0) | (hi >= len(t))
@@ -183,8 +184,8 @@ def check_windows(t: np.ndarray, finite: np.ndarray, start_s: np.ndarray, end_s:
     return outside, (gaps[hi] - gaps[lo]) > 0, (bad[hi + 1] - bad[lo]) > 0
 
 
-def bandpower(f_hz: np.ndarray, psd: np.ndarray, band_hz: tuple[float, float],
-              rule: str = "trapezoid") -> np.ndarray:
+def integrate_band(f_hz: np.ndarray, psd: np.ndarray, band_hz: tuple[float, float],
+                   rule: str = "trapezoid") -> np.ndarray:
     """∫ over ``band_hz`` of a one-sided PSD (units²/Hz) on the grid ``f_hz``: (...,) units².
 
     ``psd`` is (..., F). ``trapezoid`` interpolates the PSD linearly onto the band edges, which
@@ -211,14 +212,14 @@ def bandpower(f_hz: np.ndarray, psd: np.ndarray, band_hz: tuple[float, float],
     return np.trapezoid(values, grid, axis=-1)
 
 
-def vibration_metric(t: np.ndarray, az: np.ndarray, start_s: np.ndarray, end_s: np.ndarray,
-                     config: VibrationConfig, what: str = "imu") -> np.ndarray:
+def compute_vibration(t: np.ndarray, az: np.ndarray, start_s: np.ndarray, end_s: np.ndarray,
+                      config: VibrationConfig, what: str = "imu") -> np.ndarray:
     """M_z = ln(1 + B) per window, B the bandpower ((m/s²)²) of ``az`` (m/s², (N,)) over it.
 
     Raises :class:`LabelError` when the band reaches the stream's Nyquist frequency or the window
     length is shorter than one Welch segment; a window left short by missing samples gives NaN.
     """
-    fs = 1.0 / nominal_period_s(t, what)
+    fs = 1.0 / estimate_period_s(t, what)
     if config.band_hz[1] >= fs / 2 * (1 - 1e-6):  # stamps in epoch seconds blur fs by ~1e-8
         raise LabelError(f"{what}: the M_z band {config.band_hz} Hz reaches the Nyquist frequency "
                          f"{fs / 2:.3g} Hz of a stream sampled at {fs:.3g} Hz; lower "
@@ -240,12 +241,12 @@ def vibration_metric(t: np.ndarray, az: np.ndarray, start_s: np.ndarray, end_s: 
         segments = az[start[rows, None] + np.arange(n)]
         f, psd = signal.welch(segments, fs=fs, window=config.window, nperseg=config.nperseg,
                               noverlap=config.noverlap, detrend=config.detrend, axis=-1)
-        out[rows] = np.log1p(bandpower(f, psd, config.band_hz, config.integration))
+        out[rows] = np.log1p(integrate_band(f, psd, config.band_hz, config.integration))
     return out
 
 
-def bumpiness_metric(t: np.ndarray, wx: np.ndarray, wy: np.ndarray, start_s: np.ndarray,
-                     end_s: np.ndarray, aggregation: str = "mean") -> np.ndarray:
+def compute_bumpiness(t: np.ndarray, wx: np.ndarray, wy: np.ndarray, start_s: np.ndarray,
+                      end_s: np.ndarray, aggregation: str = "mean") -> np.ndarray:
     """M_ω (rad/s) per window: mean (or rms) of ‖(ω_x, ω_y)‖ over the samples inside it.
 
     A window holding a non-finite sample gives NaN (others are unaffected).
@@ -263,8 +264,8 @@ def bumpiness_metric(t: np.ndarray, wx: np.ndarray, wy: np.ndarray, start_s: np.
     return mean if aggregation == "mean" else np.sqrt(mean)
 
 
-def energy_metric(t: np.ndarray, power_w: np.ndarray, start_s: np.ndarray,
-                  end_s: np.ndarray) -> np.ndarray:
+def compute_energy(t: np.ndarray, power_w: np.ndarray, start_s: np.ndarray,
+                   end_s: np.ndarray) -> np.ndarray:
     """M_p (J) per window: trapezoid ∫ P dt of ``power_w`` (W) interpolated onto the edges.
 
     A window whose bracketing samples include a non-finite one gives NaN (others are unaffected).
@@ -290,7 +291,7 @@ def energy_metric(t: np.ndarray, power_w: np.ndarray, start_s: np.ndarray,
     return energy
 
 
-def gaussian_kernel(sigma_poi: float, truncate: float) -> np.ndarray:
+def make_gaussian_kernel(sigma_poi: float, truncate: float) -> np.ndarray:
     """The sampled, normalised Gaussian N(0, σ²) on integer offsets −r..r, r = ceil(truncate·σ)."""
     if sigma_poi == 0:
         return np.ones(1)
@@ -349,7 +350,7 @@ def compute_session_labels(pois: pd.DataFrame, imu: pd.DataFrame, battery: pd.Da
     az, wx, wy = (imu[c].to_numpy(np.float64) for c in ("az", "wx", "wy"))
     power = battery["current_a"].to_numpy(np.float64) * battery["voltage_v"].to_numpy(np.float64)
     for name, t in (("imu", t_imu), ("battery", t_bat)):
-        nominal_period_s(t, f"session {session}: {name} table")
+        estimate_period_s(t, f"session {session}: {name} table")
     out_i, gap_i, nan_i = check_windows(t_imu, np.isfinite(az) & np.isfinite(wx) & np.isfinite(wy),
                                         start, end, config.max_gap_factor)
     out_b, gap_b, nan_b = check_windows(t_bat, np.isfinite(power), start, end,
@@ -360,11 +361,11 @@ def compute_session_labels(pois: pd.DataFrame, imu: pd.DataFrame, battery: pd.Da
         reason[mask] = name
     keep = reason == ""
     raw = pd.DataFrame({"poi_id": pois["poi_id"].to_numpy()[keep]})
-    raw["m_z_raw"] = vibration_metric(t_imu, az, start[keep], end[keep], config.vibration,
-                                      f"session {session}: imu table")
-    raw["m_omega_raw"] = bumpiness_metric(t_imu, wx, wy, start[keep], end[keep],
-                                          config.omega_aggregation)
-    raw["m_p_raw"] = energy_metric(t_bat, power, start[keep], end[keep])
+    raw["m_z_raw"] = compute_vibration(t_imu, az, start[keep], end[keep], config.vibration,
+                                       f"session {session}: imu table")
+    raw["m_omega_raw"] = compute_bumpiness(t_imu, wx, wy, start[keep], end[keep],
+                                           config.omega_aggregation)
+    raw["m_p_raw"] = compute_energy(t_bat, power, start[keep], end[keep])
     # after the gap checks only stamp jitter can leave a window short of one Welch segment
     short = ~np.isfinite(raw["m_z_raw"].to_numpy())
     bad = ~np.isfinite(raw[[f"{m}_raw" for m in METRICS]].to_numpy()).all(axis=1)
@@ -376,7 +377,7 @@ def compute_session_labels(pois: pd.DataFrame, imu: pd.DataFrame, battery: pd.Da
 
 @dataclass
 class LabelSet:
-    """``labels``: one row per labelled POI (LABEL_COLUMNS); ``dropped``: poi_id, session, reason."""
+    """``labels``: a row per labelled POI (LABEL_COLUMNS); ``dropped``: poi_id, session, reason."""
 
     labels: pd.DataFrame
     dropped: pd.DataFrame
@@ -402,7 +403,7 @@ def compute_labels(pois: pd.DataFrame, config: LabelConfig, read: TableReader | 
                          f"{pois['poi_id'][pois['poi_id'].duplicated()].iloc[0]!r}")
     if read is None:
         from uavterrain.recordings import read_table as read
-    kernel = gaussian_kernel(config.smoothing.sigma_poi, config.smoothing.truncate)
+    kernel = make_gaussian_kernel(config.smoothing.sigma_poi, config.smoothing.truncate)
     sessions = list(dict.fromkeys(pois["session"]))
     if progress:
         from tqdm.auto import tqdm
@@ -428,8 +429,8 @@ def compute_labels(pois: pd.DataFrame, config: LabelConfig, read: TableReader | 
     return LabelSet(labels[list(LABEL_COLUMNS)].reset_index(drop=True), gone)
 
 
-def label_medians(labels: pd.DataFrame, pois: pd.DataFrame, column: str = "terrain",
-                  suffix: str = "") -> pd.DataFrame:
+def median_by_terrain(labels: pd.DataFrame, pois: pd.DataFrame, column: str = "terrain",
+                      suffix: str = "") -> pd.DataFrame:
     """Median of each metric (``m_z`` …, or ``m_z_raw`` … with ``suffix="_raw"``) per terrain."""
     joined = labels.merge(pois[["poi_id", column]], on="poi_id", how="left")
     table = joined.groupby(column)[[f"{m}{suffix}" for m in METRICS]].median()

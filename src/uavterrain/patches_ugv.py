@@ -25,8 +25,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from uavterrain.geometry import compose_transform, homography_from_ground_plane, \
-    rotation_from_rpy, se3_inverse
+from uavterrain.geometry import compose_transform, rotation_from_rpy, se3_inverse
 from uavterrain.patches import PatchGeometry, PatchError, UgvConfig, fraction_inside, \
     map_points, mask_behind, patch_to_world, supersample_factor, warp_patch, world_to_robot
 
@@ -62,8 +61,14 @@ def ground_camera_transform(T_base_cam: np.ndarray, roll_rad: float,
 
 
 def ground_to_image(K: np.ndarray, T_ground_cam: np.ndarray) -> np.ndarray:
-    """(3, 3) homography of ground points ``(x, y, 1)`` of ``G`` (m) to pixels."""
-    return homography_from_ground_plane(K, se3_inverse(T_ground_cam), z_m=0.0)
+    """(3, 3) homography ``K [r₁ r₂ t]`` of ground points ``(x, y, 1)`` of ``G`` (m) to pixels.
+
+    Not normalised: its third output is the point's depth in the camera (m), so its sign tells
+    a point in front from one behind (:func:`uavterrain.geometry.homography_from_ground_plane`
+    scales by ``H[2, 2]``, the depth of G's origin, which is behind the camera).
+    """
+    T = se3_inverse(T_ground_cam)
+    return np.asarray(K, dtype=np.float64) @ np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]])
 
 
 def image_to_ground_jacobian(H_img_ground: np.ndarray, uv_px: np.ndarray) -> np.ndarray:

@@ -10,8 +10,8 @@ from uavterrain.labels import LabelConfig, compute_labels
 from uavterrain.sim.campaign import site_streams
 from uavterrain.sim.config import DriveConfig, WorldConfig
 from uavterrain.sim.materials import MATERIAL_INDEX
-from uavterrain.sim.oracle import (OracleError, block_folds, fit_ridge, oracle_floor,
-                                   patch_features)
+from uavterrain.sim.oracle import (OracleError, assign_block_folds, fit_ridge, compute_oracle_floor,
+                                   extract_patch_features)
 from uavterrain.sim.proprioception import simulate_proprioception
 from uavterrain.sim.terrain import build_site_world
 from uavterrain.sim.world import flat_world
@@ -61,8 +61,8 @@ def gravel_site():
 def test_oracle_beats_the_constant_predictor_on_a_simulated_site(gravel_site) -> None:
     world, pois, labels = gravel_site
     assert len(labels) == len(pois) > 250
-    features = patch_features(world.downsampled(2), pois)
-    table = oracle_floor(features, labels, pois, folds=5)
+    features = extract_patch_features(world.downsampled(2), pois)
+    table = compute_oracle_floor(features, labels, pois, folds=5)
     assert set(table["experiment"]) == {"whole", "gravel"}
     whole = table[table["experiment"] == "whole"].set_index("metric")
     for metric, row in whole.iterrows():
@@ -83,7 +83,7 @@ def test_features_of_a_known_patch() -> None:
                                   "height_m": [0.1, 0.2]})
     pois = pd.DataFrame({"poi_id": ["east", "north"], "x": [0.0, 0.0], "y": [0.0, 0.0],
                          "heading": [0.0, np.pi / 2]})
-    f = patch_features(world, pois).set_index("poi_id")
+    f = extract_patch_features(world, pois).set_index("poi_id")
     np.testing.assert_allclose(f["slope_along"], [0.05, 0.0], atol=1e-6)
     np.testing.assert_allclose(f["slope_across"], [0.0, 0.05], atol=1e-6)
     np.testing.assert_allclose(f["rough_rms_m"], 0.0, atol=1e-6)
@@ -103,7 +103,7 @@ def test_ridge_recovers_a_linear_law_and_folds_are_contiguous_blocks() -> None:
     np.testing.assert_allclose(model.predict(x), y, atol=1e-6)
     pois = pd.DataFrame({"session": np.repeat(["a", "b"], [10, 7]),
                          "t": np.r_[np.arange(10)[::-1], np.arange(7)].astype(float)})
-    fold = block_folds(pois, 3)
+    fold = assign_block_folds(pois, 3)
     assert fold[:10].tolist() == [2, 2, 2, 1, 1, 1, 0, 0, 0, 0]  # session a runs backwards
     for session in ("a", "b"):
         rows = pois.index[pois["session"] == session]
@@ -115,4 +115,4 @@ def test_too_few_pois_is_an_error() -> None:
     pois = pd.DataFrame({"poi_id": ["a"], "session": "s", "terrain": "t", "t": [0.0]})
     labels = pd.DataFrame({"poi_id": ["a"], "m_z": [1.0], "m_omega": [1.0], "m_p": [1.0]})
     with pytest.raises(OracleError, match="POIs"):
-        oracle_floor(pd.DataFrame({"poi_id": ["a"], "f": [1.0]}), labels, pois)
+        compute_oracle_floor(pd.DataFrame({"poi_id": ["a"], "f": [1.0]}), labels, pois)

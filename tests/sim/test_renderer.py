@@ -469,3 +469,28 @@ def test_camera_models_match_their_datasheets() -> None:
     # the ZED sits ahead of the robot's front face, so no ray of its view can meet the box
     half_fov = np.radians(zed.fov_deg[0] / 2)
     assert cam.ZED_X_MOUNT_XYZ_M[0] > rnd.ROBOT_SIZE_M[0] / 2 and half_fov < np.pi / 2
+
+
+@pytest.mark.slow
+def test_paper_scale_frames_render_with_the_full_sensors() -> None:
+    # the paper profile is not run here; one full-resolution frame per camera is (SIM.md)
+    rng = np.random.default_rng(1)
+    w = flat_world(10.0, 0.005)
+    tone = ndimage.gaussian_filter(rng.standard_normal(w.shape), 3.0)
+    w.albedo[:] = np.clip(0.25 + 0.1 * tone / tone.std(), 0.02, 0.9)[..., None]
+    rw = rnd.prepare_world(w)
+    T_base = cam.body_pose((0.0, 0.0, 0.0), (0.0, 0.0, 0.3))
+    scene = rnd.Scene(bodies=(rnd.robot_box(T_base),))
+    drone = cam.mavic_3e(1)
+    image, _ = cam.apply_sensor(rnd.render(rw, drone, cam.nadir_pose((0.2, 0.1, 10.0), 0.3), scene), rng)
+    assert image.shape == (2160, 3840, 3)
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
+                                       cv2.aruco.DetectorParameters())
+    corners, ids, _ = detector.detectMarkers(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY))
+    assert ids is not None and 0 in ids.ravel()
+    # marker side at full resolution: 0.35 m seen from 10 - 0.83 m with f = 2732 px
+    side = np.linalg.norm(np.diff(corners[0].reshape(4, 2), axis=0), axis=1).mean()
+    assert side == pytest.approx(0.35 * 2732.0 / (10.0 - 0.83), rel=0.03)
+    zed = cam.zed_x_left(1)
+    T_zed = cam.camera_pose(T_base, cam.mount_transform(cam.ZED_X_MOUNT_XYZ_M))
+    assert rnd.render(rw, zed, T_zed, scene).shape == (1200, 1920, 3)

@@ -8,8 +8,9 @@ session's world rasters on a 5 cm grid, and summarised into engineered features:
   patch and along the two wheel tracks, mean hidden tyre-damping factor;
 - slope of the wheel surface (``height_m + hidden_relief_m``) along and across the heading (a
   least-squares plane, grade = dz/du), its rms residual (m) and range, the rms of the hidden relief;
-- along each wheel track (v = ±track/2): rms of the linearly detrended profile (m) and of its
-  curvature d²z/du² (1/m), plus their logarithms (M_z is a log of a bandpower);
+- along each wheel track (v = ±track/2): rms of the linearly detrended profile (m), of its
+  curvature d²z/du² (1/m), and of the curvature of the profile averaged over a wheel's 0.3 m
+  contact (what the body feels), plus their logarithms (M_z is a log of a bandpower);
 - vegetation: vegetated fraction, mean canopy height (m) and leaf-area index;
 - discrete objects whose centre lies in the patch: counts per kind, tallest (m).
 
@@ -28,16 +29,19 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy import ndimage
 
 from uavterrain.sim.materials import MATERIALS
 from uavterrain.sim.truth import read_world
 from uavterrain.sim.world import World
 
-__all__ = ["OracleError", "RidgeModel", "block_folds", "fit_ridge", "oracle_floor",
-           "patch_features", "read_patch_features"]
+__all__ = ["OracleError", "RidgeModel", "assign_block_folds", "compute_oracle_floor",
+           "extract_patch_features", "fit_ridge", "read_patch_features"]
 
 METRICS = ("m_z", "m_omega", "m_p")
 OBJECT_KINDS = ("rock", "stone", "root", "log", "hole", "rut")
+#: length (m) over which a wheel averages the ground (tyre contact + rigid-wheel bridging)
+WHEEL_CONTACT_M = 0.30
 #: ridge strengths (per sample, on standardised features) the inner CV chooses from
 RIDGE_ALPHAS = (1e-3, 1e-2, 1e-1, 1.0, 10.0)
 
@@ -53,6 +57,11 @@ def _patch_grid(pois: pd.DataFrame, u: np.ndarray, v: np.ndarray) -> tuple[np.nd
     return x0 + u * c - v * s, y0 + u * s + v * c
 
 
+def _curvature_rms(profile: np.ndarray, step_m: float) -> np.ndarray:
+    """rms (1/m) of d²z/du² of (P, K) profiles sampled every ``step_m``."""
+    return np.sqrt(np.mean((np.diff(profile, 2, axis=1) / step_m**2) ** 2, axis=1))
+
+
 def _detrended_rms(z: np.ndarray, design: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares fit of (P, K) profiles on a (K, D) design: (coefficients (P, D), rms (P,))."""
     coef, *_ = np.linalg.lstsq(design, z.T, rcond=None)
@@ -60,9 +69,9 @@ def _detrended_rms(z: np.ndarray, design: np.ndarray) -> tuple[np.ndarray, np.nd
     return coef.T, np.sqrt(np.mean(residual**2, axis=1))
 
 
-def patch_features(world: World, pois: pd.DataFrame, patch_m: float = 1.5,
-                   step_m: float = 0.05, track_m: float = 1.08,
-                   strip_m: float | None = None) -> pd.DataFrame:
+def extract_patch_features(world: World, pois: pd.DataFrame, patch_m: float = 1.5,
+                           step_m: float = 0.05, track_m: float = 1.08,
+                           strip_m: float | None = None) -> pd.DataFrame:
     """Engineered true-world features of each POI's patch: ``poi_id`` + one column per feature.
 
     ``pois``: poi_id, x, y (m, the world's ENU frame), heading (rad, ENU); ``track_m`` is the
@@ -90,16 +99,22 @@ def patch_features(world: World, pois: pd.DataFrame, patch_m: float = 1.5,
     out["hidden_rms_m"] = np.sqrt(np.mean(world.sample("hidden_relief_m", x, y) ** 2, axis=1))
     strip = axis if strip_m is None else np.arange(-strip_m / 2, strip_m / 2 + 1e-9, step_m)
     line = np.column_stack([np.ones_like(strip), strip])
-    track_rms, curv_rms, crr_tracks = [], [], []
+    track_rms, curv_rms, envelope_rms, crr_tracks = [], [], [], []
+    contact = max(1, int(round(WHEEL_CONTACT_M / step_m)))
     for side in (-track_m / 2, track_m / 2):
         tx, ty = _patch_grid(pois, strip, np.full_like(strip, side))
         profile = world.wheel_surface_at(tx, ty)
         track_rms.append(_detrended_rms(profile, line)[1])
-        curv_rms.append(np.sqrt(np.mean((np.diff(profile, 2, axis=1) / step_m**2) ** 2, axis=1)))
+        curv_rms.append(_curvature_rms(profile, step_m))
+        # a 0.6 m wheel bridges what is shorter than its contact: the body feels the smoothed track
+        envelope_rms.append(_curvature_rms(
+            ndimage.uniform_filter1d(profile, contact, axis=1, mode="nearest"), step_m))
         crr_tracks.append(world.sample("crr", tx, ty).mean(axis=1))
     out["track_rms_m"], out["track_curv_per_m"] = np.mean(track_rms, 0), np.mean(curv_rms, 0)
+    out["envelope_curv_per_m"] = np.mean(envelope_rms, 0)
     out["log_track_rms"] = np.log(out["track_rms_m"] + 1e-4)
     out["log_track_curv"] = np.log(out["track_curv_per_m"] + 1e-3)
+    out["log_envelope_curv"] = np.log(out["envelope_curv_per_m"] + 1e-3)
     out["crr_tracks"] = np.mean(crr_tracks, 0)
     canopy = world.sample("canopy_height_m", x, y)
     out["veg_fraction"] = (canopy > 0.05).mean(axis=1)
@@ -123,15 +138,16 @@ def _object_features(objects: pd.DataFrame, pois: pd.DataFrame,
         kinds = objects["kind"].to_numpy()
         for k in OBJECT_KINDS:
             counts[f"n_{k}"] = (inside & (kinds == k)[None]).sum(axis=1).astype(float)
-        heights = np.nan_to_num(pd.to_numeric(objects.get("height_m"), errors="coerce")
-                                .to_numpy(dtype=float))
+        heights = (np.nan_to_num(pd.to_numeric(objects["height_m"], errors="coerce")
+                                 .to_numpy(dtype=float))
+                   if "height_m" in objects else np.zeros(len(objects)))
         tallest = np.where(inside, np.abs(heights)[None], 0.0).max(axis=1)
     return {**counts, "object_max_height_m": tallest}
 
 
 def read_patch_features(truth_dir: Path | str, pois: pd.DataFrame) -> pd.DataFrame:
-    """:func:`patch_features` of every session of ``pois`` from its sim-truth world."""
-    parts = [patch_features(read_world(truth_dir, session), group)
+    """:func:`extract_patch_features` of every session of ``pois`` from its sim-truth world."""
+    parts = [extract_patch_features(read_world(truth_dir, session), group)
              for session, group in pois.groupby("session", sort=False)]
     return pd.concat(parts, ignore_index=True)
 
@@ -142,9 +158,12 @@ class RidgeModel:
     scale: np.ndarray      # (D,) their standard deviations (1 for constant features)
     coef: np.ndarray       # (D,) on standardised features
     intercept: float
+    low: np.ndarray        # (D,) training range: a linear model must not extrapolate a feature
+    high: np.ndarray       # it never saw (a root count twice the training maximum)
 
     def predict(self, features: np.ndarray) -> np.ndarray:
-        return self.intercept + ((features - self.mean) / self.scale) @ self.coef
+        clipped = np.clip(features, self.low, self.high)
+        return self.intercept + ((clipped - self.mean) / self.scale) @ self.coef
 
 
 def fit_ridge(features: np.ndarray, target: np.ndarray, alpha: float = 1e-3) -> RidgeModel:
@@ -154,13 +173,14 @@ def fit_ridge(features: np.ndarray, target: np.ndarray, alpha: float = 1e-3) -> 
     z = (features - mean) / scale
     gram = z.T @ z + alpha * len(z) * np.eye(z.shape[1])
     coef = np.linalg.solve(gram, z.T @ (target - target.mean()))
-    return RidgeModel(mean, scale, coef, float(target.mean()))
+    return RidgeModel(mean, scale, coef, float(target.mean()), features.min(axis=0),
+                      features.max(axis=0))
 
 
-def block_folds(pois: pd.DataFrame, folds: int) -> np.ndarray:
+def assign_block_folds(pois: pd.DataFrame, folds: int) -> np.ndarray:
     """Fold index (N,) per POI: each session's POIs in time order cut into ``folds`` stretches."""
     fold = np.empty(len(pois), dtype=np.int64)
-    for _, rows in pois.groupby("session", sort=False).indices.items():
+    for rows in pois.groupby("session", sort=False).indices.values():
         order = rows[np.argsort(pois["t"].to_numpy()[rows], kind="stable")]
         fold[order] = np.minimum(np.arange(len(order)) * folds // len(order), folds - 1)
     return fold
@@ -195,17 +215,17 @@ def _cv_rmse(x: np.ndarray, y: np.ndarray, fold: np.ndarray,
             chosen)
 
 
-def oracle_floor(features: pd.DataFrame, labels: pd.DataFrame, pois: pd.DataFrame,
-                 folds: int = 5, alphas: tuple[float, ...] = RIDGE_ALPHAS,
-                 min_pois: int = 50) -> pd.DataFrame:
+def compute_oracle_floor(features: pd.DataFrame, labels: pd.DataFrame, pois: pd.DataFrame,
+                         folds: int = 5, alphas: tuple[float, ...] = RIDGE_ALPHAS,
+                         min_pois: int = 50) -> pd.DataFrame:
     """Cross-validated RMSE of the oracle and of the constant predictor, per experiment and label.
 
-    Joined on ``poi_id``: ``features`` (:func:`patch_features`), ``labels`` (``m_z``, ``m_omega``,
-    ``m_p``) and ``pois`` (session, terrain, t). Each experiment ("whole", then every terrain with
-    at least ``min_pois`` POIs) min–max normalises its labels over its own POIs. The ridge
-    strength is picked from ``alphas`` by an inner blocked CV of each outer training set. Columns:
-    experiment, metric, pois, rmse_oracle, rmse_constant, skill (1 − oracle/constant), alpha
-    (median of the strengths chosen).
+    Joined on ``poi_id``: ``features`` (:func:`extract_patch_features`), ``labels`` (``m_z``,
+    ``m_omega``, ``m_p``) and ``pois`` (session, terrain, t). Each experiment ("whole", then
+    every terrain with at least ``min_pois`` POIs) min–max normalises its labels over its own
+    POIs. The ridge strength is picked from ``alphas`` by an inner blocked CV of each outer
+    training set. Columns: experiment, metric, pois, rmse_oracle, rmse_constant, skill
+    (1 − oracle/constant), alpha (median of the strengths chosen).
     """
     table = (pois[["poi_id", "session", "terrain", "t"]].merge(labels, on="poi_id")
              .merge(features, on="poi_id"))
@@ -218,7 +238,7 @@ def oracle_floor(features: pd.DataFrame, labels: pd.DataFrame, pois: pd.DataFram
     rows = []
     for name, mask in experiments:
         subset = table[mask]
-        fold = block_folds(subset, folds)
+        fold = assign_block_folds(subset, folds)
         x = subset[names].to_numpy(np.float64)
         for metric in METRICS:
             y = subset[metric].to_numpy(np.float64)
