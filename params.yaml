@@ -112,3 +112,21 @@ sim_check:
     camera_angle_deg: 0.3       # pitch and roll
     attitude_rms_deg: 1.0       # roll and pitch, every session
     clock_offset_s: 0.03        # drone clock offset, every session
+
+labels:
+  robot_length_m: 1.52          # Warthog; 2α = robot_length_m / speed_mps = 1.013 s
+  speed_mps: 1.5                # commanded speed (paper Sec. III-A)
+  max_gap_factor: 1.5           # a stream interval > this x its median interval touching W drops the POI
+  omega_aggregation: mean       # M_ω = mean over W of ‖(ω_x, ω_y)‖ (or rms)
+  vibration:                    # M_z = ln(1 + B), B = ∫ Welch PSD of a_z over band_hz
+    band_hz: [1.0, 30.0]
+    nperseg: 100                # 1 s at 100 Hz: one Hann segment per 1.01 s window, 1 Hz bins
+    noverlap: 50
+    window: hann
+    detrend: linear             # per segment: gravity and its slow change with pitch
+    integration: trapezoid      # PSD interpolated onto the band edges | rectangle
+  smoothing:                    # sampled Gaussian N(0, σ²), σ in POI index steps, within runs
+    sigma_poi: 0.5
+    truncate: 4.0
+    max_step_m: 0.45            # a longer step between consecutive POIs ends a run
+    max_step_s: 1.0             # so does a longer pause (turns, removed corrections)

@@ -72,15 +72,99 @@ def marker_corners_m(side_m: float, yaw_rad: float, xy_m: tuple[float, float]) -
     return corners * np.exp(1j * yaw_rad) + complex(*xy_m)
 
 
+def srgb_to_linear(gray: np.ndarray) -> np.ndarray:
+    """(H, W) float32 linear intensity (0..1) of 8-bit sRGB-encoded values.
+
+    Edge positions are found where the intensity is half-way between the marker's black border
+    and its white margin; in gamma-encoded values that point sits ~0.1 px inside the edge, which
+    shrinks the perimeter by ~1 % at 4 px per module (the scale error this module corrects).
+    """
+    v = np.asarray(gray, dtype=np.float32) / 255.0
+    return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def refine_marker_edges(linear: np.ndarray, corners_px: np.ndarray, modules: int,
+                        samples: int = 24, passes: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """``(corners (4, 2), directions (4, 2))``: the marker's outer edges, refined.
+
+    ArUco's corner refinement puts the corners 0.3–1 px inside the black square at a few pixels
+    per module (a 2–4 % short perimeter, so a ground scale that many per cent off). Here each
+    side is found from ``samples`` intensity profiles across it (bilinear, on the linearised
+    image ``linear`` (H, W)): the sub-pixel point where the profile crosses half-way between the
+    border's black and the margin's white, then a total-least-squares line through them; corners
+    are the lines' intersections. ``modules``: cells across the marker, its border included.
+    """
+    c = np.asarray(corners_px, dtype=np.float64).reshape(4, 2)
+    directions = np.zeros((4, 2))
+    for _ in range(passes):
+        centre = c.mean(axis=0)
+        module = float(np.mean(np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1))) / modules
+        offsets = np.arange(-0.7 * module, 0.9 * module, 0.05)
+        along = np.linspace(0.12, 0.88, samples)    # clear of the corners
+        lines = []
+        for i in range(4):
+            a, b = c[i], c[(i + 1) % 4]
+            t = (b - a) / np.linalg.norm(b - a)
+            n = np.array([t[1], -t[0]])
+            n = n if np.dot((a + b) / 2 - centre, n) > 0 else -n      # outward
+            P = (a + along[:, None, None] * (b - a) + offsets[None, :, None] * n)
+            profiles = cv2.remap(linear, P[..., 0].astype(np.float32),
+                                 P[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                                 borderMode=cv2.BORDER_REPLICATE)
+            points = [a + f * (b - a) + e * n for f, e in zip(along, _crossings(profiles, offsets,
+                                                                                  module))
+                      if np.isfinite(e)]
+            if len(points) < 3:
+                raise PatchError(f"marker edge {i} could not be refined ({len(points)} profiles)")
+            points = np.asarray(points)
+            mean = points.mean(axis=0)
+            d = np.linalg.svd(points - mean)[2][0]
+            lines.append((mean, d if np.dot(d, t) > 0 else -d))
+        c = np.array([_intersect(*lines[(i - 1) % 4], *lines[i]) for i in range(4)])
+        directions = np.array([d for _, d in lines])
+    return c, directions
+
+
+def _crossings(profiles: np.ndarray, offsets: np.ndarray, module: float) -> np.ndarray:
+    """(S,) offset of each profile's last rise through mid-level before its white peak (NaN)."""
+    out = np.full(len(profiles), np.nan)
+    outside = offsets > 0
+    for j, p in enumerate(profiles):
+        black = float(np.median(p[offsets < -0.35 * module]))
+        peak = int(np.flatnonzero(outside)[np.argmax(p[outside])])
+        level = 0.5 * (black + float(p[peak]))
+        if not p[peak] > black:
+            continue
+        rise = np.flatnonzero((p[:peak] < level) & (p[1:peak + 1] >= level))
+        if len(rise):
+            k = int(rise[-1])
+            out[j] = offsets[k] + (offsets[k + 1] - offsets[k]) * (level - p[k]) / (p[k + 1] - p[k])
+    return out
+
+
+def _intersect(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray) -> np.ndarray:
+    s = np.linalg.solve(np.column_stack([d1, -d2]), p2 - p1)
+    return p1 + s[0] * d1
+
+
 def fit_marker(corners_px: np.ndarray, side_m: float, yaw_rad: float = 0.0,
-               xy_m: tuple[float, float] = (0.0, 0.0)) -> MarkerFix:
-    """:class:`MarkerFix` of (4, 2) detected corners: a 2-D similarity from the marker's corners
-    in base_link onto them gives its rotation and where base_link's axis pierces the image."""
+               xy_m: tuple[float, float] = (0.0, 0.0),
+               directions: np.ndarray | None = None) -> MarkerFix:
+    """:class:`MarkerFix` of (4, 2) corners: a 2-D similarity from the marker's corners in
+    base_link onto them gives where base_link's axis pierces the image and, unless the four
+    refined edge ``directions`` (4, 2) are given (then their circular mean), its rotation."""
     c = np.asarray(corners_px, dtype=np.float64).reshape(4, 2)
     if not np.isfinite(c).all():
         raise PatchError("marker corners must be finite")
     z = c[:, 0] - 1j * c[:, 1]
-    a, b = fit_similarity(marker_corners_m(side_m, yaw_rad, xy_m), z)
+    w = marker_corners_m(side_m, yaw_rad, xy_m)
+    a, _ = fit_similarity(w, z)
+    if directions is not None:
+        d = np.asarray(directions, dtype=np.float64)
+        # edges 0..3 run to the robot's right, back, left, front (marker turned by yaw_rad)
+        turn = np.exp(1j * (np.array([np.pi / 2, np.pi, -np.pi / 2, 0.0]) - yaw_rad))
+        a = abs(a) * np.exp(1j * np.angle(np.sum((d[:, 0] - 1j * d[:, 1]) * turn)))
+    b = z.mean() - a * w.mean()
     return MarkerFix(c, marker_perimeter_px(c), float(np.angle(a)),
                      np.array([b.real, -b.imag]))
 
@@ -190,6 +274,26 @@ def iter_rgb_frames(path: Path) -> Iterator[np.ndarray]:
         capture.release()
 
 
+def marker_modules(dictionary: str) -> int:
+    """Cells across a marker of an ArUco dictionary: its bits plus a one-cell border each side."""
+    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary)).markerSize + 2
+
+
+def locate_marker(gray: np.ndarray, detector: cv2.aruco.ArucoDetector,
+                  config: UavConfig) -> MarkerFix | None:
+    """The marker of an (H, W) uint8 frame, detected and edge-refined; None when not found.
+
+    Raises :class:`PatchError` when it is found but its edges cannot be refined.
+    """
+    found = detect_marker(gray, detector, config.marker_id, config.upsample)
+    if found is None:
+        return None
+    corners, directions = refine_marker_edges(srgb_to_linear(gray), found,
+                                              marker_modules(config.marker_dictionary))
+    return fit_marker(corners, config.marker_side_m, config.marker_yaw_rad, config.marker_xy_m,
+                      directions)
+
+
 def session_views(video: DroneVideo, offset_s: float, track: Any, pois: pd.DataFrame,
                   patch: PatchGeometry, config: UavConfig, counts: dict[str, int]
                   ) -> Iterator[tuple[np.ndarray, dict[str, Any]]]:
@@ -204,13 +308,15 @@ def session_views(video: DroneVideo, offset_s: float, track: Any, pois: pd.DataF
         if not (t0 <= t <= t1):
             counts["frames_outside_rtk"] = counts.get("frames_outside_rtk", 0) + 1
             continue
-        corners = detect_marker(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY), detector,
-                                config.marker_id, config.upsample)
-        if corners is None:
+        try:
+            fix = locate_marker(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY), detector, config)
+        except PatchError:
+            counts["frames_marker_unrefined"] = counts.get("frames_marker_unrefined", 0) + 1
+            continue
+        if fix is None:
             counts["frames_without_marker"] = counts.get("frames_without_marker", 0) + 1
             continue
         counts["frames_used"] = counts.get("frames_used", 0) + 1
-        fix = fit_marker(corners, config.marker_side_m, config.marker_yaw_rad, config.marker_xy_m)
         (x, y), heading = track.position_at(t)[0], float(track.heading_at(t)[0])
         straight = track.is_straight(t)
         for cut, fields in frame_views(image, fix, video.camera_matrix, float(x), float(y),

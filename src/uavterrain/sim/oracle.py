@@ -100,7 +100,7 @@ def extract_patch_features(world: World, pois: pd.DataFrame, patch_m: float = 1.
     strip = axis if strip_m is None else np.arange(-strip_m / 2, strip_m / 2 + 1e-9, step_m)
     line = np.column_stack([np.ones_like(strip), strip])
     track_rms, curv_rms, envelope_rms, crr_tracks = [], [], [], []
-    contact = max(1, int(round(WHEEL_CONTACT_M / step_m)))
+    contact = max(1, round(WHEEL_CONTACT_M / step_m))
     for side in (-track_m / 2, track_m / 2):
         tx, ty = _patch_grid(pois, strip, np.full_like(strip, side))
         profile = world.wheel_surface_at(tx, ty)
@@ -154,6 +154,8 @@ def read_patch_features(truth_dir: Path | str, pois: pd.DataFrame) -> pd.DataFra
 
 @dataclass(frozen=True)
 class RidgeModel:
+    """A ridge regression fitted by :func:`fit_ridge`; predicts inside the training range."""
+
     mean: np.ndarray       # (D,) feature means of the training set
     scale: np.ndarray      # (D,) their standard deviations (1 for constant features)
     coef: np.ndarray       # (D,) on standardised features
