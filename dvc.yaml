@@ -96,6 +96,68 @@ stages:
       - figures/sync.png
       - figures/sync.pdf
 
+
+  patches:
+    cmd: python -m uavterrain.notebooks patches
+    deps:
+      - notebooks/04_patch_extraction.py
+      - data/raw
+      - data/interim
+      - data/attitude
+      - data/calibration.yaml
+      - data/sync.yaml
+      - src/uavterrain/pois.py
+      - src/uavterrain/patches.py
+      - src/uavterrain/patches_ugv.py
+      - src/uavterrain/patches_uav.py
+      - src/uavterrain/patches_stage.py
+      - src/uavterrain/attitude.py
+      - src/uavterrain/sync.py
+      - src/uavterrain/recordings.py
+      - src/uavterrain/sessions.py
+      - src/uavterrain/camera_frames.py
+      - src/uavterrain/topicmap.py
+      - src/uavterrain/role_tables.py
+      - src/uavterrain/ingest_report.py
+      - src/uavterrain/geodesy.py
+      - src/uavterrain/geometry.py
+      - src/uavterrain/params.py
+      - src/uavterrain/paths.py
+      - src/uavterrain/plotting.py
+    params:
+      - patches
+      - sync.marker
+    outs:
+      - data/pois.parquet
+      - data/patches
+      - reports/04_patch_extraction.ipynb
+      - figures/patch_gallery.png
+      - figures/patch_gallery.pdf
+
+  labels:
+    cmd: python -m uavterrain.notebooks labels
+    deps:
+      - notebooks/05_labels.py
+      - data/interim
+      - data/pois.parquet
+      - src/uavterrain/labels.py
+      - src/uavterrain/recordings.py
+      - src/uavterrain/params.py
+      - src/uavterrain/paths.py
+      - src/uavterrain/plotting.py
+    params:
+      - labels
+    outs:
+      - data/labels.parquet
+      - reports/05_labels.ipynb
+      - figures/labels_signals.png
+      - figures/labels_signals.pdf
+      - figures/labels_distributions.png
+      - figures/labels_distributions.pdf
+    metrics:
+      - results/labels_summary.json:
+          cache: false
+
   sim_check:
     cmd: python -m uavterrain.notebooks sim_check
     deps:
@@ -105,7 +167,12 @@ stages:
       - data/calibration.yaml
       - data/attitude
       - data/sync.yaml
+      - data/pois.parquet
+      - data/patches
+      - data/labels.parquet
       - src/uavterrain/sim/check.py
+      - src/uavterrain/sim/check_patches.py
+      - src/uavterrain/sim/oracle.py
       - src/uavterrain/sim/truth.py
       - src/uavterrain/params.py
       - src/uavterrain/paths.py

@@ -106,6 +106,32 @@ sync:
            min_frames: 8, max_residual_m: 0.25, max_heading_residual_deg: 5.0,
            max_stderr_s: 0.05, max_ambiguity: 0.5}
 
+patches:
+  pois:
+    spacing_m: 0.30             # paper Sec. III-B
+    min_speed_mps: 1.0          # smoothed wheel speed a straight sample must exceed (commanded 1.5)
+    max_yaw_rate_radps: 0.03    # smoothed |omega_z| a straight sample must stay below
+    smoothing_s: 0.5            # moving average of odometry speed and yaw rate
+    guard_s: 1.0                # samples this close to a non-straight one are dropped too
+    min_run_s: 1.0              # shorter straight stretches are dropped
+    max_rtk_sigma_m: 0.10       # fixes stating a larger horizontal sigma are not used
+    gyro_drift_radps: 0.002     # gyro heading drift assumed when bridging between stretches
+  patch:
+    size_m: 1.5
+    size_px: 64                 # 256 / sim.scale
+    max_supersample: 4          # warp at most k x the size, then area-average down
+  ugv:
+    max_distance_m: 10.0        # camera centre -> patch centre, horizontal
+    min_in_view: 0.5            # fraction of the patch inside the image
+    upcoming_only: true         # only POIs reached after the frame (the path ahead)
+  uav:
+    scale_method: corrected     # corrected | paper (marker scale taken as ground scale)
+    marker_yaw_deg: 0.0         # marker's top edge direction in base_link
+    marker_xy_m: [0.0, 0.0]     # marker centre in base_link
+    body_size_m: [1.52, 1.38]   # Warthog footprint
+    body_margin_m: 0.05
+    max_covered: 0.0            # share of a patch the body may cover
+
 sim_check:
   tolerances:                   # issue 4; a session the estimator itself reports failed is listed, not breached
     camera_height_m: 0.01

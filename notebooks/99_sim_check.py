@@ -42,6 +42,27 @@ table = pd.DataFrame(results.get("checks", []))
 table
 
 # %% [markdown]
+# ## Findings without a tolerance
+# Where the patch centres really lie (the image point each patch was cut around, cast from the
+# true camera pose into the true terrain): the ground camera's flat-ground projection drifts with
+# distance on real relief, the drone's marker-based crop does not. And the oracle floor: a ridge
+# regressor fed the true world features under each patch, cross-validated; its RMSE (normalised
+# labels) is the floor an image model can approach.
+
+# %%
+found = results.get("findings", {})
+rows = []
+for entry in found.get("patch_geometry", []):
+    for view in ("ugv", "uav"):
+        for key, value in entry.get(view, {}).items():
+            if isinstance(value, dict):
+                rows.append({"session": entry["session"], "view": view, "bin": key, **value})
+pd.DataFrame(rows)
+
+# %%
+pd.DataFrame(found.get("oracle_floor", []))
+
+# %% [markdown]
 # A breached tolerance fails the stage here, after the table and the JSON are written, so the
 # numbers behind the failure can be read.
 

@@ -11,3 +11,6 @@ sim:
     rate_hz: 5.0
   drone:
     fps: 30.0
+patches:
+  patch:
+    size_px: 256

@@ -13,3 +13,6 @@ sim:
   campus:
     size_m: [30.0, 20.0]
     resolution_m: 0.06
+patches:
+  patch:
+    size_px: 16

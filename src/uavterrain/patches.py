@@ -17,9 +17,22 @@ roof marker's scale and orientation, corrected for its height above the ground).
 
 Output ``data/patches/``: ``ugv.npy`` and ``uav.npy`` ((N, P, P, 3) RGB uint8), ``index.parquet``
 (one row per view: ``view_id``, ``poi_id``, ``view``, ``session``, ``t_frame``, ``distance_m``,
-``row`` into that view's array, and quality fields, :data:`INDEX_COLUMNS`), ``summary.json`` (per
+``row`` into that view's array, and quality fields: :data:`INDEX_COLUMNS`, then
+:data:`QUALITY_COLUMNS` of each view), ``summary.json`` (per
 session: counts of frames and views used and skipped, with reasons; the paper-vs-corrected drone
 scale difference). The folder is written whole, as a hidden sibling renamed into place.
+
+Index fields. ``t_frame``: robot-clock time of the frame (s); ``frame``: its key (ground: header
+stamp in ns; drone: the video's frame number); ``distance_m``: ground, horizontal camera centre
+-> patch centre; drone, camera centre -> patch centre; ``in_view``: fraction of the patch inside
+the image (drone: always 1); ``u_px, v_px``: the patch centre in the image (ground: NaN when
+outside); ``supersample``: the warp's factor; ``dt_poi_s``: POI time − frame time; ``straight``:
+the frame lies in a straight stretch. Ground: ``footprint_long_m``, ``footprint_short_m`` (one
+image pixel on the ground at the patch centre, along and across the line of sight),
+``roll_rad, pitch_rad`` (the attitude used). Drone: ``robot_offset_m`` (robot -> POI,
+horizontal), ``covered`` (share of the patch on the robot's body), ``gsd_m`` and ``gsd_paper_m``
+(ground metres per pixel, corrected and the paper's), ``altitude_m`` (camera above the ground),
+``marker_perimeter_px``, ``paper_shift_m`` (ground distance between the two methods' centres).
 
 This module knows nothing of the simulator: it reads ``data/raw``, ``data/interim``,
 ``data/attitude``, ``data/calibration.yaml`` and ``data/sync.yaml`` only.
@@ -39,10 +52,18 @@ import cv2
 import numpy as np
 import pandas as pd
 
+from uavterrain.pois import PoiConfig, PoiError
+
 VIEWS = ("ugv", "uav")
 #: columns of index.parquet common to both views; view-specific quality fields follow
 INDEX_COLUMNS = ("view_id", "poi_id", "view", "session", "t_frame", "distance_m", "row",
                  "frame", "in_view", "u_px", "v_px", "supersample", "dt_poi_s", "straight")
+#: the quality fields each view adds (NaN in the other view's rows)
+QUALITY_COLUMNS = {
+    "ugv": ("footprint_long_m", "footprint_short_m", "roll_rad", "pitch_rad"),
+    "uav": ("robot_offset_m", "covered", "gsd_m", "gsd_paper_m", "altitude_m",
+            "marker_perimeter_px", "paper_shift_m"),
+}
 INDEX_FILE, SUMMARY_FILE = "index.parquet", "summary.json"
 
 
@@ -85,6 +106,7 @@ class UgvConfig:
 
     max_distance_m: float   # camera centre -> patch centre, horizontal
     min_in_view: float      # fraction of the patch inside the image
+    upcoming_only: bool = True  # only POIs the robot reaches after the frame (path ahead)
 
 
 @dataclass(frozen=True)
@@ -108,15 +130,13 @@ class UavConfig:
 class PatchesConfig:
     """The ``patches`` section of params.yaml (and ``sync.marker``)."""
 
-    pois: Any                 # uavterrain.pois.PoiConfig
+    pois: PoiConfig
     patch: PatchGeometry
     ugv: UgvConfig
     uav: UavConfig
 
     @classmethod
     def from_params(cls, section: Mapping[str, Any], marker: Mapping[str, Any]) -> PatchesConfig:
-        from uavterrain.pois import PoiConfig, PoiError
-
         top = _exact_keys(section, ("pois", "patch", "ugv", "uav"), "patches")
         try:
             pois = PoiConfig.from_params(top["pois"])
@@ -126,9 +146,13 @@ class PatchesConfig:
         patch = PatchGeometry(_number(p, "size_m", "patches.patch"),
                               _number(p, "size_px", "patches.patch", 1, integer=True),
                               _number(p, "max_supersample", "patches.patch", 0, integer=True))
-        g = _exact_keys(top["ugv"], ("max_distance_m", "min_in_view"), "patches.ugv")
+        g = _exact_keys(top["ugv"], ("max_distance_m", "min_in_view", "upcoming_only"),
+                        "patches.ugv")
+        if not isinstance(g["upcoming_only"], bool):
+            raise PatchError("params patches.ugv.upcoming_only must be true or false, got "
+                             f"{g['upcoming_only']!r}")
         ugv = UgvConfig(_number(g, "max_distance_m", "patches.ugv"),
-                        _number(g, "min_in_view", "patches.ugv"))
+                        _number(g, "min_in_view", "patches.ugv"), g["upcoming_only"])
         if ugv.min_in_view > 1:
             raise PatchError(f"params patches.ugv.min_in_view must be <= 1, got {ugv.min_in_view}")
         a = _exact_keys(top["uav"], ("scale_method", "marker_yaw_deg", "marker_xy_m",
@@ -223,14 +247,17 @@ def supersample_factor(H_img_patch: np.ndarray, size_px: int, max_factor: int) -
     corners and the centre)."""
     H = np.asarray(H_img_patch, dtype=np.float64)
     probes = np.vstack([patch_outline(size_px), [[(size_px - 1) / 2] * 2]])
-    largest = 0.0
-    for c, r in probes:
-        q = H @ [c, r, 1.0]
-        if q[2] <= 0:
-            continue
-        J = (H[:2, :2] - np.outer(q[:2] / q[2], H[2, :2])) / q[2]
-        largest = max(largest, float(np.linalg.svd(J, compute_uv=False)[0]))
-    return int(np.clip(np.ceil(largest - 1e-9), 1, max_factor))
+    q = np.column_stack([probes, np.ones(len(probes))]) @ H.T
+    q = q[q[:, 2] > 0]
+    if not len(q):
+        return 1
+    # d(u, v)/d(c, r) = (H[:2, :2] - x ⊗ H[2, :2]) / w at each probe, as (N, 2, 2)
+    J = (H[None, :2, :2] - (q[:, :2, None] / q[:, 2, None, None]) * H[None, 2, None, :2]) \
+        / q[:, 2, None, None]
+    frob = np.sum(J**2, axis=(1, 2))
+    det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+    largest = np.sqrt(0.5 * (frob + np.sqrt(np.maximum(frob**2 - 4 * det**2, 0.0))))
+    return int(np.clip(np.ceil(largest.max() - 1e-9), 1, max_factor))
 
 
 def warp_patch(image: np.ndarray, H_img_patch: np.ndarray, size_px: int,
@@ -293,11 +320,11 @@ class PatchStore:
         return len(self.patches[view])
 
     def index(self) -> pd.DataFrame:
+        """Every view's row: :data:`INDEX_COLUMNS`, then both views' quality fields."""
+        columns = [*INDEX_COLUMNS, *(c for v in VIEWS for c in QUALITY_COLUMNS[v])]
         table = pd.DataFrame(self.rows)
-        if table.empty:
-            return pd.DataFrame(columns=list(INDEX_COLUMNS))
-        extra = [c for c in table.columns if c not in INDEX_COLUMNS]
-        return table[list(INDEX_COLUMNS) + extra].reset_index(drop=True)
+        extra = [c for c in table.columns if c not in columns]
+        return table.reindex(columns=columns + extra).reset_index(drop=True)
 
     def write(self, folder: Path, summary: Mapping[str, Any]) -> Path:
         """``folder`` whole: ``ugv.npy``, ``uav.npy``, ``index.parquet``, ``summary.json``."""

@@ -25,8 +25,7 @@ import pandas as pd
 import yaml
 from tqdm.auto import tqdm
 
-from uavterrain import paths
-from uavterrain import patches_uav, patches_ugv
+from uavterrain import patches_uav, patches_ugv, paths
 from uavterrain.attitude import AttitudeError, read_attitude
 from uavterrain.patches import PatchError, PatchesConfig, PatchStore
 from uavterrain.pois import PoiError, RobotTrack, make_pois, read_session_track
@@ -118,7 +117,7 @@ def _session_ugv(source: SessionSource, stage: StagePaths, config: PatchesConfig
         attitude = read_attitude(source.name, stage.attitude_dir)
     except AttitudeError as err:
         raise PatchError(str(err)) from err
-    counts: dict[str, Any] = {"frames_total": int(len(index)),
+    counts: dict[str, Any] = {"frames_total": len(index),
                               "frames_not_decodable": int((~index["ok"]).sum())}
     good = index[index["ok"]]
     if good["topic"].nunique() > 1:
@@ -171,7 +170,7 @@ def extract_patches(section: Mapping[str, Any], marker: Mapping[str, Any], *,
     """The patches stage. ``section``: params ``patches``; ``marker``: params ``sync.marker``.
 
     ``where`` overrides :class:`StagePaths` fields (``raw_dir``, ``interim_dir``, ...).
-    Writes ``pois`` and ``patches``; returns what it wrote.
+    Writes ``patches``, then ``pois``; returns what it wrote.
     """
     config = PatchesConfig.from_params(section, marker)
     stage = StagePaths.default(**where)
@@ -192,14 +191,13 @@ def extract_patches(section: Mapping[str, Any], marker: Mapping[str, Any], *,
         tables.append(make_pois(source.name, str(source.meta["terrain"]), tracks[source.name],
                                 config.pois))
     pois = pd.concat(tables, ignore_index=True)
-    _write_parquet(pois, stage.pois)
     store = PatchStore(config.patch.size_px)
     summary: dict[str, Any] = {"sessions": {}}
     for source in tqdm(sources, desc="patches", unit="session", disable=not progress):
         started = time.perf_counter()
         own = pois[pois["session"] == source.name]
-        entry: dict[str, Any] = {"terrain": str(source.meta["terrain"]), "pois": int(len(own)),
-                                 "straight_stretches": int(len(tracks[source.name].intervals))}
+        entry: dict[str, Any] = {"terrain": str(source.meta["terrain"]), "pois": len(own),
+                                 "straight_stretches": len(tracks[source.name].intervals)}
         entry["ugv"] = _session_ugv(source, stage, config, tracks[source.name], own, T_base_cam,
                                     store)
         entry["uav"] = _session_uav(source, stage, config, tracks[source.name], own, store)
@@ -209,6 +207,8 @@ def extract_patches(section: Mapping[str, Any], marker: Mapping[str, Any], *,
     summary["patch"] = {"size_m": config.patch.size_m, "size_px": config.patch.size_px,
                         "uav_scale_method": config.uav.scale_method}
     store.write(stage.patches, summary)
+    # written last: a failed run leaves no POI table that the patches do not match
+    _write_parquet(pois, stage.pois)
     return StageResult(pois, store.index(), summary)
 
 

@@ -19,6 +19,17 @@ ground sampling distances and the distance between the two methods' patch centre
 (``paper_shift_m``). A patch is kept only when it lies wholly in the frame and does not meet the
 robot's body (its footprint and its roof's image, grown by ``body_margin_m``).
 
+The marker is 26 px across at the default scale (4 px per cell), where ArUco's own corners sit
+0.3–1 px inside its black square: a perimeter 2–4 % short, as large an error as the height
+effect. So the corners are refined (:func:`locate_marker`): the outer edges by sub-pixel
+half-level crossings on the linearised image, then the whole known pattern aligned by ECC,
+which lets every bit edge vote: perimeter within ~0.2 % and orientation within ~0.1° on the
+simulator's renders (whose 2 × 2 samples per body pixel leave ±0.3° on four edges alone).
+
+What the nadir model cannot know: a residual gimbal tilt τ moves the nadir by ``Z·τ`` and bends
+the scale across the frame, so a patch ``r`` from the robot moves by about ``h·τ + τ·r²/Z``
+(1.7 cm at 5 m for τ = 0.4°); ``robot_offset_m`` in the index lets a user keep near views.
+
 Marker corners come in ArUco order (the marker image's top-left, top-right, bottom-right,
 bottom-left); with ``marker_yaw_deg`` = 0 the marker's top edge faces the robot's front. Frame
 times: ``t_robot = start_time_s + k / fps + offset_s`` (``data/sync.yaml``).
@@ -35,10 +46,25 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from uavterrain.patches import PatchError, PatchGeometry, UavConfig, map_points, patch_outline, \
-    patch_to_world, supersample_factor, warp_patch, world_to_robot
-from uavterrain.sync import DroneVideo, detect_marker, fit_similarity, make_marker_detector, \
-    marker_perimeter_px
+from uavterrain.patches import (
+    PatchError,
+    PatchGeometry,
+    UavConfig,
+    map_points,
+    patch_outline,
+    patch_to_world,
+    supersample_factor,
+    warp_patch,
+    world_to_robot,
+)
+from uavterrain.pois import RobotTrack
+from uavterrain.sync import (
+    DroneVideo,
+    detect_marker,
+    fit_similarity,
+    make_marker_detector,
+    marker_perimeter_px,
+)
 
 #: the image's y axis points down: (u, v) -> (u, -v) makes the image frame ENU-handed
 FLIP = np.diag([1.0, -1.0])
@@ -126,20 +152,24 @@ def refine_marker_edges(linear: np.ndarray, corners_px: np.ndarray, modules: int
 
 
 def _crossings(profiles: np.ndarray, offsets: np.ndarray, module: float) -> np.ndarray:
-    """(S,) offset of each profile's last rise through mid-level before its white peak (NaN)."""
-    out = np.full(len(profiles), np.nan)
-    outside = offsets > 0
-    for j, p in enumerate(profiles):
-        black = float(np.median(p[offsets < -0.35 * module]))
-        peak = int(np.flatnonzero(outside)[np.argmax(p[outside])])
-        level = 0.5 * (black + float(p[peak]))
-        if not p[peak] > black:
-            continue
-        rise = np.flatnonzero((p[:peak] < level) & (p[1:peak + 1] >= level))
-        if len(rise):
-            k = int(rise[-1])
-            out[j] = offsets[k] + (offsets[k + 1] - offsets[k]) * (level - p[k]) / (p[k + 1] - p[k])
-    return out
+    """(S,) offset of each profile's last rise through mid-level before its white peak (NaN).
+
+    ``profiles`` (S, N) sampled at ``offsets`` (N,) across the edge, outward positive.
+    """
+    # the border's middle: nearer the bits, a white bit's blur would lift "black"
+    black = np.median(profiles[:, (offsets > -0.6 * module) & (offsets < -0.4 * module)], axis=1)
+    outside = np.flatnonzero(offsets > 0)
+    peak = outside[np.argmax(profiles[:, outside], axis=1)]
+    white = profiles[np.arange(len(profiles)), peak]
+    level = 0.5 * (black + white)[:, None]
+    k = np.arange(profiles.shape[1] - 1)[None, :]
+    rise = (profiles[:, :-1] < level) & (profiles[:, 1:] >= level) & (k < peak[:, None])
+    last = profiles.shape[1] - 2 - np.argmax(rise[:, ::-1], axis=1)
+    rows = np.arange(len(profiles))
+    p0, p1 = profiles[rows, last], profiles[rows, last + 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = offsets[last] + (offsets[last + 1] - offsets[last]) * (level[:, 0] - p0) / (p1 - p0)
+    return np.where(rise.any(axis=1) & (white > black), out, np.nan)
 
 
 def _intersect(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray) -> np.ndarray:
@@ -147,24 +177,59 @@ def _intersect(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray) -
     return p1 + s[0] * d1
 
 
+def align_marker_pattern(linear: np.ndarray, corners_px: np.ndarray, dictionary: str,
+                         marker_id: int, texels: int = 16) -> np.ndarray | None:
+    """(4, 2) corners of the marker's black square from aligning its known pattern, or None.
+
+    The pattern (its bits, border and half a cell of the white margin) is drawn at the image's
+    scale and aligned with the linearised image ``linear`` by ``cv2.findTransformECC`` (affine,
+    started from ``corners_px``). Every internal bit edge then votes for the orientation, not
+    only the four outer edges: at a few pixels per cell that halves the marker angle's error.
+    """
+    c = np.asarray(corners_px, dtype=np.float64).reshape(4, 2)
+    modules = marker_modules(dictionary)
+    cell_px = float(np.mean(np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1))) / modules
+    pattern = cv2.aruco.generateImageMarker(
+        cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary)), marker_id,
+        modules * texels, borderBits=1).astype(np.float32) / 255.0
+    pattern = np.pad(pattern, texels // 2, constant_values=1.0)
+    size = max(8, round((modules + 1) * cell_px))
+    template = cv2.resize(pattern, (size, size), interpolation=cv2.INTER_AREA)
+    # black-square corners in template pixels (centres at integers)
+    cells = size / (modules + 1)
+    square = np.array([[0.5, 0.5], [modules + 0.5, 0.5], [modules + 0.5, modules + 0.5],
+                       [0.5, modules + 0.5]]) * cells - 0.5
+    affine = np.linalg.lstsq(np.column_stack([square, np.ones(4)]), c, rcond=None)[0].T
+    warp = np.ascontiguousarray(affine, dtype=np.float32)
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-6)
+    try:
+        _, warp = cv2.findTransformECC(template, np.ascontiguousarray(linear, np.float32), warp,
+                                       cv2.MOTION_AFFINE, criteria, None, 1)
+    except cv2.error:
+        return None
+    aligned = np.column_stack([square, np.ones(4)]) @ np.asarray(warp, np.float64).T
+    # a runaway alignment (another dark square, a shadow) is no refinement
+    if not np.isfinite(aligned).all() or np.abs(aligned - c).max() > cell_px:
+        return None
+    return aligned
+
+
 def fit_marker(corners_px: np.ndarray, side_m: float, yaw_rad: float = 0.0,
                xy_m: tuple[float, float] = (0.0, 0.0),
-               directions: np.ndarray | None = None) -> MarkerFix:
+               rotation_corners_px: np.ndarray | None = None) -> MarkerFix:
     """:class:`MarkerFix` of (4, 2) corners: a 2-D similarity from the marker's corners in
-    base_link onto them gives where base_link's axis pierces the image and, unless the four
-    refined edge ``directions`` (4, 2) are given (then their circular mean), its rotation."""
+    base_link onto them gives where base_link's axis pierces the image and its rotation, the
+    latter from ``rotation_corners_px`` (4, 2) when given (a better-oriented estimate)."""
     c = np.asarray(corners_px, dtype=np.float64).reshape(4, 2)
     if not np.isfinite(c).all():
         raise PatchError("marker corners must be finite")
-    z = c[:, 0] - 1j * c[:, 1]
     w = marker_corners_m(side_m, yaw_rad, xy_m)
-    a, _ = fit_similarity(w, z)
-    if directions is not None:
-        d = np.asarray(directions, dtype=np.float64)
-        # edges 0..3 run to the robot's right, back, left, front (marker turned by yaw_rad)
-        turn = np.exp(1j * (np.array([np.pi / 2, np.pi, -np.pi / 2, 0.0]) - yaw_rad))
-        a = abs(a) * np.exp(1j * np.angle(np.sum((d[:, 0] - 1j * d[:, 1]) * turn)))
-    b = z.mean() - a * w.mean()
+    z = c[:, 0] - 1j * c[:, 1]
+    a, b = fit_similarity(w, z)
+    if rotation_corners_px is not None:
+        r = np.asarray(rotation_corners_px, dtype=np.float64).reshape(4, 2)
+        a = abs(a) * np.exp(1j * np.angle(fit_similarity(w, r[:, 0] - 1j * r[:, 1])[0]))
+        b = z.mean() - a * w.mean()
     return MarkerFix(c, marker_perimeter_px(c), float(np.angle(a)),
                      np.array([b.real, -b.imag]))
 
@@ -237,7 +302,9 @@ def frame_views(image: np.ndarray, fix: MarkerFix, K: np.ndarray, x_m: float, y_
         quad = map_points(H, outline)[0]
         if not ((quad >= 0).all() and (quad[:, 0] <= width - 1).all()
                 and (quad[:, 1] <= height - 1).all()):
-            counts["views_out_of_frame"] = counts.get("views_out_of_frame", 0) + 1
+            u, v = map_points(H, centre)[0][0]
+            if 0 <= u <= width - 1 and 0 <= v <= height - 1:   # seen, but cut by the border
+                counts["views_partly_out_of_frame"] = counts.get("views_partly_out_of_frame", 0) + 1
             continue
         covered = covered_fraction(quad, body)
         if covered > config.max_covered:
@@ -249,6 +316,7 @@ def frame_views(image: np.ndarray, fix: MarkerFix, K: np.ndarray, x_m: float, y_
         corrected = maps["corrected"]
         offset_m = np.hypot(*(uv["corrected"] - pp)) * corrected.gsd_m
         yield cut, {"poi_id": ids[k], "dt_poi_s": float(t_poi[k]), "in_view": 1.0,
+                    "robot_offset_m": float(np.hypot(wx[k] - x_m, wy[k] - y_m)),
                     "distance_m": float(np.hypot(corrected.altitude_m, offset_m)),
                     "u_px": float(uv[config.scale_method][0]),
                     "v_px": float(uv[config.scale_method][1]), "supersample": ss,
@@ -281,25 +349,36 @@ def marker_modules(dictionary: str) -> int:
 
 def locate_marker(gray: np.ndarray, detector: cv2.aruco.ArucoDetector,
                   config: UavConfig) -> MarkerFix | None:
-    """The marker of an (H, W) uint8 frame, detected and edge-refined; None when not found.
+    """The marker of an (H, W) uint8 frame; None when not found.
+
+    Detected by ArUco, its outer edges refined for the perimeter (scale, range) and centre
+    (:func:`refine_marker_edges`), its pattern aligned for the orientation
+    (:func:`align_marker_pattern`; the edges' own when the alignment fails).
 
     Raises :class:`PatchError` when it is found but its edges cannot be refined.
     """
     found = detect_marker(gray, detector, config.marker_id, config.upsample)
     if found is None:
         return None
-    corners, directions = refine_marker_edges(srgb_to_linear(gray), found,
-                                              marker_modules(config.marker_dictionary))
-    return fit_marker(corners, config.marker_side_m, config.marker_yaw_rad, config.marker_xy_m,
-                      directions)
+    # only the marker's surroundings are linearised and searched: a tenth of a frame's work
+    reach = 2 * marker_perimeter_px(found) / 4
+    x0, y0 = (max(0, int(v)) for v in found.min(axis=0) - reach)
+    x1, y1 = (int(v) + 1 for v in found.max(axis=0) + reach)
+    linear = srgb_to_linear(gray[y0:y1, x0:x1])
+    local = found - [x0, y0]
+    corners, _ = refine_marker_edges(linear, local, marker_modules(config.marker_dictionary))
+    aligned = align_marker_pattern(linear, corners, config.marker_dictionary, config.marker_id)
+    best = corners if aligned is None else aligned
+    return fit_marker(best + [x0, y0], config.marker_side_m, config.marker_yaw_rad,
+                      config.marker_xy_m)
 
 
-def session_views(video: DroneVideo, offset_s: float, track: Any, pois: pd.DataFrame,
+def session_views(video: DroneVideo, offset_s: float, track: RobotTrack, pois: pd.DataFrame,
                   patch: PatchGeometry, config: UavConfig, counts: dict[str, int]
                   ) -> Iterator[tuple[np.ndarray, dict[str, Any]]]:
-    """Every drone view of one session's video; ``track`` is its
-    :class:`uavterrain.pois.RobotTrack`, ``offset_s`` its clock offset (``t_robot = t_drone +
-    offset_s``). ``counts`` gains the frames used and each reason a frame or view was skipped."""
+    """Every drone view of one session's video; ``offset_s`` is its clock offset (``t_robot =
+    t_drone + offset_s``). ``counts`` gains the frames used and each reason a frame or view was
+    skipped."""
     detector = make_marker_detector(config.marker_dictionary)
     t0, t1 = track.span
     for k, image in enumerate(iter_rgb_frames(video.path)):

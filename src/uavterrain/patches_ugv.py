@@ -8,9 +8,10 @@ calibrated extrinsics. Ground points ``(x, y, 0)`` of ``G`` map to pixels by the
 ``H = K [r₁ r₂ t]`` of ``^C T_G``; composed with the patch's own frame it gives the bird's-eye
 view of each POI, cut by :func:`uavterrain.patches.warp_patch`.
 
-Every POI (of any time of the session) whose patch centre lies within ``max_distance_m`` of the
-camera centre, horizontally, and that has at least ``min_in_view`` of its area in the image is
-kept, with ``distance_m`` (that horizontal distance) and quality fields: ``in_view``, the patch
+Every POI whose patch centre lies within ``max_distance_m`` of the camera centre, horizontally,
+and that has at least ``min_in_view`` of its area in the image is kept (with ``upcoming_only``,
+only POIs the robot reaches after the frame: the path ahead, as the paper's robot saw it; else
+also terrain it drove earlier and sees again from a later run), with ``distance_m`` (that horizontal distance) and quality fields: ``in_view``, the patch
 centre's pixel ``u_px, v_px`` (NaN when outside), the ground footprint of one image pixel there
 along and across the line of sight (``footprint_long_m``, ``footprint_short_m``: what blurs a
 distant patch), the attitude used, ``dt_poi_s`` (POI time − frame time).
@@ -26,8 +27,19 @@ import numpy as np
 import pandas as pd
 
 from uavterrain.geometry import compose_transform, rotation_from_rpy, se3_inverse
-from uavterrain.patches import PatchGeometry, PatchError, UgvConfig, fraction_inside, \
-    map_points, mask_behind, patch_to_world, supersample_factor, warp_patch, world_to_robot
+from uavterrain.patches import (
+    PatchError,
+    PatchGeometry,
+    UgvConfig,
+    fraction_inside,
+    map_points,
+    mask_behind,
+    patch_to_world,
+    supersample_factor,
+    warp_patch,
+    world_to_robot,
+)
+from uavterrain.pois import RobotTrack
 
 
 @dataclass(frozen=True)
@@ -99,16 +111,21 @@ def frame_views(image: np.ndarray, camera: GroundCamera, pose: RobotPose, pois: 
     distance = np.hypot(xy[:, 0] - cam_xy[0], xy[:, 1] - cam_xy[1])
     # the patch's half-diagonal: a POI behind the image plane may still poke into view
     ahead = (xy[:, :2] - cam_xy) @ T_gc[:2, 2] > -0.71 * patch.size_m
-    for k in np.flatnonzero((distance <= config.max_distance_m) & ahead):
+    wanted = (distance <= config.max_distance_m) & ahead
+    if config.upcoming_only:
+        wanted &= t_poi >= pose.t_s
+    for k in np.flatnonzero(wanted):
         A = G_w @ patch_to_world(wx[k], wy[k], wh[k], patch.size_m, patch.size_px)
         H = H_ig @ A
-        if fraction_inside(H, patch.size_px, camera.width, camera.height) < config.min_in_view:
+        in_view = fraction_inside(H, patch.size_px, camera.width, camera.height)
+        if in_view < config.min_in_view:
             continue
         ss = supersample_factor(H, patch.size_px, patch.max_supersample)
         cut = warp_patch(image, H, patch.size_px, ss)
-        cut, in_view = mask_behind(cut, H, camera.width, camera.height)
-        if in_view < config.min_in_view:
-            continue
+        if in_view < 1.0:
+            cut, in_view = mask_behind(cut, H, camera.width, camera.height)
+            if in_view < config.min_in_view:
+                continue
         centre, w = map_points(H, np.full((1, 2), (patch.size_px - 1) / 2))
         u, v = centre[0]
         seen = bool(w[0] > 0 and -0.5 <= u <= camera.width - 0.5 and -0.5 <= v <= camera.height - 0.5)
@@ -125,13 +142,14 @@ def frame_views(image: np.ndarray, camera: GroundCamera, pose: RobotPose, pois: 
 
 
 def session_views(frames: Iterable[tuple[int, np.ndarray]], stamps_s: dict[int, float],
-                  camera: GroundCamera, track: Any, attitude: pd.DataFrame, pois: pd.DataFrame,
+                  camera: GroundCamera, track: RobotTrack, attitude: pd.DataFrame,
+                  pois: pd.DataFrame,
                   patch: PatchGeometry, config: UgvConfig, counts: dict[str, int]
                   ) -> Iterator[tuple[np.ndarray, dict[str, Any]]]:
     """Every ground view of one session's frames ``(stamp_ns, image)``.
 
-    ``stamps_s`` maps a frame's key to its robot-clock time (s); ``track`` is the session's
-    :class:`uavterrain.pois.RobotTrack`; ``attitude`` has columns ``t, roll_rad, pitch_rad``.
+    ``stamps_s`` maps a frame's key to its robot-clock time (s); ``attitude`` has columns
+    ``t, roll_rad, pitch_rad``.
     ``counts`` gains the frames used and each reason a frame was skipped.
     """
     att_t = attitude["t"].to_numpy(np.float64)

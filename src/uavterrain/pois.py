@@ -92,13 +92,13 @@ def straight_mask(wheel_odom: pd.DataFrame, config: PoiConfig) -> tuple[np.ndarr
     odom = _columns(wheel_odom, ("t", "v", "omega"), "wheel_odom")
     t = odom["t"].to_numpy()
     dt = float(np.median(np.diff(t)))
-    window = max(1, int(round(config.smoothing_s / dt)))
+    window = max(1, round(config.smoothing_s / dt))
     v = ndimage.uniform_filter1d(odom["v"].to_numpy(), window, mode="nearest")
     w = ndimage.uniform_filter1d(odom["omega"].to_numpy(), window, mode="nearest")
     ok = (v > config.min_speed_mps) & (np.abs(w) < config.max_yaw_rate_radps)
     # a gap in the stream is not evidence of straight driving
     ok[1:] &= np.diff(t) < 5 * dt
-    guard = int(round(config.guard_s / dt))
+    guard = round(config.guard_s / dt)
     if guard:
         ok &= ~ndimage.binary_dilation(~ok, iterations=guard)
     for a, b in _runs(ok):

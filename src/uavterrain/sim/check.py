@@ -139,11 +139,29 @@ def run_checks(root: Path, tolerances: dict[str, float]) -> dict[str, Any]:
               + check_sync(root, tolerances))
     failed = [c for c in checks if not c.passed]
     return {"status": "passed" if not failed else "failed",
+            "findings": findings(root),
             "checks": [{**asdict(c), "passed": c.passed} for c in checks],
             "reported_failures": [f"{c.area}: {c.name} of {c.subject}: {c.reported_failure}"
                                   for c in checks if c.reported_failure is not None],
             "failed": [f"{c.area}: {c.name} of {c.subject}: {c.error:.4g} {c.unit} > {c.tolerance} {c.unit}"
                        for c in failed]}
+
+
+def findings(root: Path) -> dict[str, Any]:
+    """Numbers reported against truth without a tolerance: patch geometry and the oracle floor."""
+    from uavterrain.sim.check_patches import patch_geometry_report
+    from uavterrain.sim.oracle import compute_oracle_floor, read_patch_features
+
+    out: dict[str, Any] = {}
+    if (root / "data" / "patches" / "index.parquet").is_file():
+        out["patch_geometry"] = patch_geometry_report(root)
+    if (root / "data" / "labels.parquet").is_file():
+        pois = pd.read_parquet(root / "data" / "pois.parquet")
+        labels = pd.read_parquet(root / "data" / "labels.parquet")
+        pois = pois[pois.poi_id.isin(labels.poi_id)]
+        floor = compute_oracle_floor(read_patch_features(root / "data" / "sim_truth", pois), labels, pois)
+        out["oracle_floor"] = floor.round(4).to_dict(orient="records")
+    return out
 
 
 def write_results(path: Path, results: dict[str, Any]) -> None:

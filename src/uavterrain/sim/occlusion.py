@@ -104,7 +104,7 @@ def prepare_pair(world: World) -> tuple[RenderWorld, RenderWorld]:
     return prepare_world(world), prepare_world(bare_world(world))
 
 
-def measure_site_visibility(world: World, truth, flight, mount, scale: int, frames: int = 6,
+def measure_site_visibility(world: World, truth, flight, mount, scale: int, frames: int = 4,
                             edges_m: np.ndarray = np.arange(1.0, 11.0, 1.0),
                             ) -> tuple[pd.DataFrame, dict[str, float]]:
     """The visibility curve of the ground camera and the nadir fraction of the drone on one site.

@@ -1,0 +1,156 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python (uavterrain)
+#     language: python
+#     name: uavterrain
+# ---
+
+# %% [markdown]
+# # 05 · Labels: what the robot felt on each patch
+#
+# Paper Sec. III-C and DESIGN.md stage `labels`. Every point of interest (POI, written by the
+# `patches` stage) gets three self-supervised labels from the robot's proprioception over the
+# window $W = [t - \alpha, t + \alpha]$, $2\alpha$ = robot length / speed (`labels.robot_length_m`,
+# `labels.speed_mps`: 1.52 m at 1.5 m/s, 1.01 s):
+#
+# * **vibration** $M_z = \ln(1 + B)$, $B = \int_{1}^{30} S_{a_z}(f)\,df$ the bandpower of the
+#   Welch PSD of the IMU's z acceleration over $W$ (`labels.vibration`: segment length, overlap,
+#   window, detrending, and the integration rule — trapezoid on the PSD interpolated onto the
+#   exact band edges, or the in-band bins times their width). The band must lie below the IMU's
+#   Nyquist frequency; otherwise the stage stops with an error naming both.
+# * **bumpiness** $M_\omega$: the mean over $W$ of the roll/pitch-rate norm
+#   $\lVert(\omega_x, \omega_y)\rVert$ (`labels.omega_aggregation`: `mean`, or `rms`).
+# * **energy** $M_p = \int_W I_b V_b\,dt$ (J): battery power interpolated onto the window's edges,
+#   trapezoid rule between the 10 Hz samples, so the value does not jitter with where the window
+#   falls between samples (a plain $\sum I V \Delta t$ moves by ±10 %).
+#
+# Each metric is then smoothed by a discretised Gaussian $\mathcal N(0, 0.5^2)$ whose unit the
+# paper does not state: here **σ = 0.5 POI index steps** (0.15 m of travel at the 0.30 m POI
+# spacing; weights 0.107 · 0.787 · 0.107), within a run of consecutive POIs only — a turn, a
+# removed correction or a dropped POI ends the run (`labels.smoothing`). A POI whose window
+# touches a gap in the IMU or battery stream (an interval over `labels.max_gap_factor` × the
+# stream's median), a non-finite sample, or the end of the recording is **dropped and counted**
+# below, never interpolated over. `data/labels.parquet` holds `m_z, m_omega, m_p` (smoothed) and
+# their `*_raw` values per `poi_id`.
+
+# %% tags=["parameters"]
+from uavterrain.params import load_section
+
+labels = load_section("labels")
+
+# %%
+import json
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from IPython.display import display
+
+from uavterrain import paths
+from uavterrain.labels import (METRICS, LabelConfig, compute_labels, median_by_terrain,
+                               write_labels)
+from uavterrain.plotting import TERRAIN_COLORS, save_figure, use_style
+from uavterrain.recordings import read_table
+
+use_style()
+config = LabelConfig.from_params(labels)
+pois = pd.read_parquet(paths.data_dir() / "pois.parquet")
+result = compute_labels(pois, config, progress=True)
+write_labels(result.labels, paths.data_dir() / "labels.parquet")
+print(f"window 2α = {config.window_s:.4f} s; {len(result.labels)} of {len(pois)} POIs labelled, "
+      f"{len(result.dropped)} dropped")
+display(result.drop_counts() if len(result.dropped) else "no POI dropped")
+
+# %% [markdown]
+# ## Raw signals and the metrics made from them (the right side of the paper's Fig. 2)
+# A stretch of straight driving from the middle of the longest run of POIs: the IMU's $a_z$, the
+# roll/pitch-rate norm and the battery power $I \cdot V$, each with its metric at every POI (dots:
+# raw, line: smoothed). The shaded span is one POI's window $W$. $M_p$ is shown as the mean power
+# over the window, $M_p / 2\alpha$, to share the axis with $I \cdot V$.
+
+# %%
+labelled = pois.merge(result.labels, on="poi_id").sort_values(["session", "t"])
+steps = labelled.groupby("session")["t"].diff()
+labelled["run"] = (steps.isna() | (steps > config.smoothing.max_step_s)).cumsum()
+run = labelled[labelled["run"] == labelled["run"].value_counts().idxmax()]
+session = run["session"].iloc[0]
+t_mid = run["t"].iloc[len(run) // 2]
+span = (t_mid - 5.0, t_mid + 5.0)
+imu, battery = read_table(session, "imu"), read_table(session, "battery")
+shown = run[(run["t"] >= span[0]) & (run["t"] <= span[1])]
+
+fig, axes = plt.subplots(3, 1, figsize=(7.0, 6.0), sharex=True)
+panels = [
+    (imu, imu["az"], "$a_z$ (m/s²)", "m_z", "$M_z$"),
+    (imu, np.hypot(imu["wx"], imu["wy"]), r"$\|(\omega_x, \omega_y)\|$ (rad/s)", "m_omega",
+     r"$M_\omega$ (rad/s)"),
+    (battery, battery["current_a"] * battery["voltage_v"], r"$I \cdot V$ (W)", "m_p",
+     r"$M_p / 2\alpha$ (W)"),
+]
+for ax, (table, values, ylabel, metric, mlabel) in zip(axes, panels):
+    keep = ((table["t"] >= span[0]) & (table["t"] <= span[1])).to_numpy()
+    ax.plot(table["t"][keep] - span[0], np.asarray(values)[keep], color="0.55", lw=0.7)
+    ax.set_ylabel(ylabel)
+    scale = 1.0 / config.window_s if metric == "m_p" else 1.0
+    target = ax if metric in ("m_omega", "m_p") else ax.twinx()
+    target.plot(shown["t"] - span[0], shown[f"{metric}_raw"] * scale, ".", color="C0", ms=3,
+                label=f"{mlabel} raw")
+    target.plot(shown["t"] - span[0], shown[metric] * scale, "-", color="C1", lw=1.2,
+                label=f"{mlabel} smoothed")
+    if target is not ax:
+        target.set_ylabel(mlabel)
+    target.legend(loc="upper right", fontsize=7)
+    ax.axvspan(t_mid - span[0] - config.window_s / 2, t_mid - span[0] + config.window_s / 2,
+               color="C2", alpha=0.15)
+axes[0].set_title(f"{session}: {len(shown)} POIs over {span[1] - span[0]:.0f} s", fontsize=9)
+axes[-1].set_xlabel("time (s)")
+fig.tight_layout()
+written = save_figure(fig, "labels_signals")
+
+# %% [markdown]
+# ## Label distributions per terrain
+# One box per terrain (the rows of Table I) and metric, smoothed labels; whiskers at the 5th and
+# 95th percentiles. $M_p$ in joules per robot length.
+
+# %%
+terrains = [t for t in TERRAIN_COLORS if t in set(labelled["terrain"])]
+terrains += sorted(set(labelled["terrain"]) - set(terrains))
+names = {"m_z": "$M_z$", "m_omega": r"$M_\omega$ (rad/s)", "m_p": "$M_p$ (J)"}
+fig, axes = plt.subplots(1, 3, figsize=(9.0, 3.0))
+for ax, metric in zip(axes, METRICS):
+    data = [labelled.loc[labelled["terrain"] == t, metric].to_numpy() for t in terrains]
+    boxes = ax.boxplot(data, whis=(5, 95), showfliers=False, patch_artist=True)
+    for patch, terrain in zip(boxes["boxes"], terrains):
+        patch.set_facecolor(TERRAIN_COLORS.get(terrain, "0.7"))
+    ax.set_xticks(range(1, len(terrains) + 1), terrains, rotation=35, ha="right")
+    ax.set_title(names[metric], fontsize=9)
+fig.tight_layout()
+written = save_figure(fig, "labels_distributions")
+
+# %% [markdown]
+# ## Medians per terrain
+# Smoothed and raw; `power_w` is $M_p / 2\alpha$, the mean electrical power over a window.
+
+# %%
+medians = median_by_terrain(result.labels, pois)
+medians["power_w"] = medians["m_p"] / config.window_s
+display(medians.round(4))
+display(median_by_terrain(result.labels, pois, suffix="_raw").round(4))
+summary = {
+    "window_s": config.window_s,
+    "pois": len(pois), "labelled": len(result.labels),
+    "dropped": {f"{r.session}/{r.reason}": int(r.pois) for r in result.drop_counts().itertuples()},
+    "medians": {t: {k: float(v) for k, v in row.items()} for t, row in medians.iterrows()},
+}
+out = paths.results_dir() / "labels_summary.json"
+out.parent.mkdir(parents=True, exist_ok=True)
+out.write_text(json.dumps(summary, indent=2), encoding="utf-8")
+for terrain in ("vegetation", "mossy"):
+    if {terrain, "trails"} <= set(medians.index):
+        ratio = medians.loc[terrain, "m_p"] / medians.loc["trails", "m_p"]
+        print(f"median energy {terrain} / trails: {ratio:.2f}")
