@@ -37,9 +37,10 @@ from uavterrain.sim.capture import GroundCameraMount
 from uavterrain.sim.occlusion import measure_site_visibility
 from uavterrain.sim.plots import plot_signals, plot_sites, plot_two_views, plot_visibility
 from uavterrain.sim.terrain import site_summary
+from uavterrain.sim.truth import project_truth_dir
 
 use_style()
-records, campus = record_campaign(sim, paths.raw_dir(), paths.sim_truth_dir())
+records, campus = record_campaign(sim, paths.raw_dir(), project_truth_dir())
 
 # %% [markdown]
 # ## The sessions

@@ -62,10 +62,6 @@ def raw_dir(root: Path | None = None) -> Path:
     return project_path("data", "raw", root=root)
 
 
-def sim_truth_dir(root: Path | None = None) -> Path:
-    return project_path("data", "sim_truth", root=root)
-
-
 def figures_dir(root: Path | None = None) -> Path:
     return project_path("figures", root=root)
 

@@ -97,6 +97,13 @@ def _dump_yaml(path: Path, doc: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
+def project_truth_dir(root: Path | None = None) -> Path:
+    """``data/sim_truth`` of the project (only the simulator, tests and sim_check use it)."""
+    from uavterrain import paths
+
+    return paths.project_path("data", "sim_truth", root=root)
+
+
 def write_truth_readme(truth_dir: Path | str) -> Path:
     """(Re)write ``truth_dir/README.md`` from the layer and column tables of the code."""
     truth_dir = Path(truth_dir)
