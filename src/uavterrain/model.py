@@ -1,0 +1,86 @@
+"""The terrain predictor of the paper (Sec. III-D): a ResNet18 backbone and a three-layer fully
+connected head regressing normalised terrain metrics, squashed into [0, 1] by a sigmoid (the labels
+are min-max normalised, so the output range is the label range).
+
+The backbone starts from random weights; an optional *local* weights file (a torchvision ResNet18
+state dict) may initialise it. Nothing is ever downloaded.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from torch import nn
+from torchvision.models import resnet18
+
+#: widths of the head's layers after the backbone's 512 features
+HEAD_WIDTHS = (256, 64)
+
+
+class ModelError(ValueError):
+    """The predictor cannot be built: bad arguments or an unusable weights file."""
+
+
+def select_device() -> torch.device:
+    """CUDA when one is present, else the CPU."""
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def build_head(in_features: int, outputs: int) -> nn.Sequential:
+    """``in_features -> 256 -> 64 -> outputs`` with ReLU between layers (no activation at the end:
+    the sigmoid is applied by the model)."""
+    layers: list[nn.Module] = []
+    width = in_features
+    for hidden in HEAD_WIDTHS:
+        layers += [nn.Linear(width, hidden), nn.ReLU(inplace=True)]
+        width = hidden
+    layers.append(nn.Linear(width, outputs))
+    return nn.Sequential(*layers)
+
+
+def load_backbone_weights(backbone: nn.Module, weights_path: str | Path) -> None:
+    """Load a local ResNet18 state dict into ``backbone``; its ``fc.*`` entries (ImageNet
+    classifier) are ignored because the head replaces them."""
+    path = Path(weights_path)
+    if not path.is_file():
+        raise ModelError(f"backbone weights file {path} does not exist (weights are never "
+                         "downloaded: place a torchvision ResNet18 state dict there or set it to null)")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises several unrelated types for a bad file
+        raise ModelError(f"cannot read backbone weights {path}: {err}") from err
+    if not isinstance(state, dict):
+        raise ModelError(f"backbone weights {path} must hold a state dict, got {type(state).__name__}")
+    state = {k: v for k, v in state.items() if not k.startswith("fc.")}
+    try:
+        missing, unexpected = backbone.load_state_dict(state, strict=False)
+    except RuntimeError as err:  # shape mismatches raise even when not strict
+        raise ModelError(f"backbone weights {path} do not fit ResNet18: {err}") from err
+    missing = [k for k in missing if not k.startswith("fc.")]
+    if missing or unexpected:
+        raise ModelError(f"backbone weights {path} do not fit ResNet18: missing {missing[:5]}, "
+                         f"unexpected {list(unexpected)[:5]}")
+
+
+class TerrainPredictor(nn.Module):
+    """ResNet18 + three-layer head + sigmoid.
+
+    ``forward``: images ``(B, 3, H, W)`` float (min-max normalised patches) -> ``(B, outputs)`` in
+    [0, 1]. Any ``H, W`` ≥ 32 works (the backbone ends in global average pooling).
+    """
+
+    def __init__(self, outputs: int = 1, weights_path: str | Path | None = None) -> None:
+        super().__init__()
+        if isinstance(outputs, bool) or not isinstance(outputs, int) or outputs < 1:
+            raise ModelError(f"outputs must be a positive integer, got {outputs!r}")
+        self.outputs = outputs
+        backbone = resnet18(weights=None)
+        if weights_path is not None:
+            load_backbone_weights(backbone, weights_path)
+        in_features = backbone.fc.in_features
+        backbone.fc = build_head(in_features, outputs)
+        self.backbone = backbone
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(self.backbone(images))
