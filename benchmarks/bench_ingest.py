@@ -16,10 +16,7 @@ can be because it skips the topics it does not map).
 from __future__ import annotations
 
 import argparse
-import statistics
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -28,6 +25,7 @@ import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from timing import median_time
 from uavterrain.geodesy import GeodeticPoint
 from uavterrain.recordings import IngestConfig, read_session, session_source, write_session_tables
 from uavterrain.sim.records import (BatterySeries, ImuSeries, OdometrySeries, Proprioception,
@@ -113,15 +111,6 @@ def bare_read(bag: Path) -> int:
     return count
 
 
-def median_time(fn: Callable[[], object], repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
@@ -144,8 +133,8 @@ def main() -> None:
             write_session_tables(Path(tmp) / "interim", tables, report)
 
         assert bare_read(folder / "bag") == total
-        bare_s = median_time(lambda: bare_read(folder / "bag"), args.repeat)
-        ingest_s = median_time(ingest, args.repeat)
+        bare_s, _ = median_time(lambda: bare_read(folder / "bag"), args.repeat)
+        ingest_s, _ = median_time(ingest, args.repeat)
     print(f"session: {args.duration:.0f} s, {total} messages ({ingested} mapped), "
           f"{bag_mb:.1f} MB bag, {len(topics)} topics; medians of {args.repeat} runs")
     print(f"{'':<10}{'s':>8}{'msg/s':>11}{'MB/s':>8}")

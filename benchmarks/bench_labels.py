@@ -15,13 +15,12 @@ the RTK path where wheel odometry says the robot drives straight, as a stand-in)
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 import pandas as pd
 from scipy import signal
 
+from timing import median_time
 from uavterrain import paths
 from uavterrain.labels import LabelConfig, compute_labels
 from uavterrain.params import load_params
@@ -91,15 +90,6 @@ def bare_welch_loop(tables, pois: pd.DataFrame, config: LabelConfig) -> None:
                          noverlap=v.noverlap, detrend=v.detrend)
 
 
-def median_time(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -109,9 +99,9 @@ def main() -> None:
     config = LabelConfig.from_params(section)
     tables, pois = (synthetic_dataset(np.random.default_rng(0)) if args.source == "synthetic"
                     else data_dataset())
-    labels_s = median_time(lambda: compute_labels(pois, config, lambda s, n: tables[s][n]),
+    labels_s, _ = median_time(lambda: compute_labels(pois, config, lambda s, n: tables[s][n]),
                            args.repeat)
-    welch_s = median_time(lambda: bare_welch_loop(tables, pois, config), args.repeat)
+    welch_s, _ = median_time(lambda: bare_welch_loop(tables, pois, config), args.repeat)
     n = len(pois)
     print(f"{args.source}: {pois['session'].nunique()} sessions, {n} POIs, window "
           f"{config.window_s:.3f} s")

@@ -10,11 +10,11 @@ proprioception part of the `simulate` stage against its 60 s budget. Medians ove
 from __future__ import annotations
 
 import argparse
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
+from timing import median_time
 from uavterrain.geodesy import enu_offset_origin
 from uavterrain.profiles import profile_params
 from uavterrain.sim.campaign import site_streams
@@ -24,15 +24,6 @@ from uavterrain.sim.recorder import write_session
 from uavterrain.sim.terrain import build_site_world
 
 BUDGET_S = 60.0
-
-
-def median_time(fn, repeat: int) -> tuple[float, object]:
-    times, result = [], None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
 
 
 def main() -> None:
