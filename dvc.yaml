@@ -158,6 +158,47 @@ stages:
       - results/labels_summary.json:
           cache: false
 
+  train:
+    cmd: python -m uavterrain.notebooks train
+    deps:
+      - notebooks/06_training.py
+      - data/pois.parquet
+      - data/labels.parquet
+      - data/patches
+      - src/uavterrain/crossval.py
+      - src/uavterrain/data.py
+      - src/uavterrain/model.py
+      - src/uavterrain/training.py
+      - src/uavterrain/scoring.py
+      - src/uavterrain/tables.py
+      - src/uavterrain/paper.py
+      - src/uavterrain/probe.py
+      - src/uavterrain/atomic.py
+      - src/uavterrain/params.py
+      - src/uavterrain/paths.py
+      - src/uavterrain/plotting.py
+    params:
+      - train
+    outs:
+      - results/cv/predictions.parquet
+      - results/cv/history.csv
+      - results/cv/timings.csv
+      - results/cv/fold_scores.csv
+      - results/cv/models
+      - tables/table1.csv
+      - tables/table1.md
+      - tables/table1.tex
+      - reports/06_training.ipynb
+      - figures/train_curves.png
+      - figures/train_curves.pdf
+    metrics:
+      - results/cv/metrics.json:
+          cache: false
+    plots:
+      - results/cv/plots:
+          x: epoch
+          cache: false
+
   sim_check:
     cmd: python -m uavterrain.notebooks sim_check
     deps:
@@ -170,6 +211,7 @@ stages:
       - data/pois.parquet
       - data/patches
       - data/labels.parquet
+      - results/cv/metrics.json
       - src/uavterrain/sim/check.py
       - src/uavterrain/sim/check_patches.py
       - src/uavterrain/sim/oracle.py

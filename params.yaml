@@ -156,3 +156,30 @@ labels:
     truncate: 4.0
     max_step_m: 0.45            # a longer step between consecutive POIs ends a run
     max_step_s: 1.0             # so does a longer pause (turns, removed corrections)
+
+train:
+  crossval:                     # issue 6; the protocol is read out in notebooks/06_training.py
+    seed: 0
+    folds: 5                    # paper Sec. IV-A
+    validation_fraction: 0.1    # the paper's 90 % / 10 %, cut from each fold's training POIs
+    ugv_max_distance_m: 5.0     # Table I: UGV patches within 5 m of the camera
+    block_m: 10.0               # spatial split: square blocks of ground per session
+    splits: [random, spatial]
+    spatial_rows: whole         # rows run in the spatial mode: whole | all (paper)
+    networks: joint             # joint: one net per view, three outputs | per_metric (paper)
+    subset_init: whole          # terrain rows start from their fold's Whole model | scratch (paper)
+    epochs: 2                   # Whole rows; the 7-minute CPU budget of the stage
+    subset_epochs: 1            # terrain rows
+    batch_size: 32
+    lr: 1.0e-3                  # peak of the one-cycle schedule
+    schedule: onecycle          # onecycle | constant (paper: one rate, 5e-5)
+    precision: bf16             # bf16 mixed precision (AMX/AVX512-BF16 CPUs, GPUs) | fp32
+    augment: true               # training patches mirrored left-right / front-back at random
+    size_px: null               # null: the stored patch size (patches.patch.size_px)
+    weights_path: null          # a local torchvision ResNet18 state dict; never downloaded
+    save_models: whole          # none | whole | all (fold models under results/cv/models)
+  bootstrap:                    # paired UAV-vs-UGV interval, resampling spatial blocks
+    block_m: 10.0
+    n_boot: 2000
+    level: 0.95
+    seed: 1

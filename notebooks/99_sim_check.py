@@ -63,6 +63,14 @@ pd.DataFrame(rows)
 pd.DataFrame(found.get("oracle_floor", []))
 
 # %% [markdown]
+# The trained predictor (`06_training`, Whole row, both views and split modes) beside that floor
+# and its own constant predictor; `gap_closed_*` is the share of the constant-to-oracle gap each
+# view's images closed (1: the floor reached, 0: no better than the mean).
+
+# %%
+pd.DataFrame(found.get("learned_vs_oracle", []))
+
+# %% [markdown]
 # A breached tolerance fails the stage here, after the table and the JSON are written, so the
 # numbers behind the failure can be read.
 

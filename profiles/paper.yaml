@@ -14,3 +14,14 @@ sim:
 patches:
   patch:
     size_px: 256
+train:
+  crossval:
+    spatial_rows: all
+    networks: per_metric
+    subset_init: scratch
+    epochs: 40                  # the paper does not say; validation selects the checkpoint
+    subset_epochs: 40
+    batch_size: 256             # paper Sec. III-D
+    lr: 5.0e-5
+    schedule: constant
+    precision: fp32

@@ -16,3 +16,12 @@ sim:
 patches:
   patch:
     size_px: 16
+train:
+  crossval:
+    block_m: 2.5
+    epochs: 1
+    batch_size: 16
+    save_models: none
+  bootstrap:
+    block_m: 2.5
+    n_boot: 200

@@ -101,6 +101,31 @@ def test_view_sampler_draws_different_views_within_distance() -> None:
     assert target.shape == (3,)
 
 
+def test_augmentation_mirrors_the_drawn_view_and_nothing_else() -> None:
+    index, array, labels = make_store()
+    scaler = LabelScaler.fit(labels, labels.poi_id)
+    plain = PatchDataset(index, array, labels, ["p02"], "ugv", scaler, 16, rng_seed=3)
+    mirrored = PatchDataset(index, array, labels, ["p02"], "ugv", scaler, 16, rng_seed=3,
+                            augment=True)
+    kinds = set()
+    for epoch in range(24):
+        plain.set_epoch(epoch)
+        mirrored.set_epoch(epoch)
+        row, flip_lr, flip_fb = mirrored.draw(0)
+        assert row == plain.draw_row(0)  # the same view is drawn with or without mirroring
+        image, target = mirrored[0]
+        expected = prepare_patch(array[row], 16)
+        if flip_lr:
+            expected = expected.flip(-1)  # columns: the patch's left-right axis
+        if flip_fb:
+            expected = expected.flip(-2)  # rows: the travel direction
+        assert torch.equal(image, expected)
+        assert torch.equal(target, plain[0][1])
+        kinds.add((flip_lr, flip_fb))
+    assert kinds == {(False, False), (True, False), (False, True), (True, True)}
+    assert plain.draw(0)[1:] == (False, False)
+
+
 def test_poi_without_near_view_refused() -> None:
     index, array, labels = make_store()
     scaler = LabelScaler.fit(labels, labels.poi_id)

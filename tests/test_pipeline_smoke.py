@@ -49,6 +49,20 @@ def test_dvc_repro_runs_every_stage_on_the_smoke_profile(tmp_path: Path,
             assert (root / path).exists(), f"{name}: {path} missing"
     check = json.loads((root / "results" / "sim_check.json").read_text())
     assert check["status"] == "passed", check.get("failed")
+    # the train stage scored every paired POI from both views, under both splits
+    import pandas as pd
+
+    predictions = pd.read_parquet(root / "results" / "cv" / "predictions.parquet")
+    assert list(predictions.columns)[:9] == ["experiment", "split", "fold", "view", "metric",
+                                             "poi_id", "terrain", "label", "prediction"]
+    whole = predictions[(predictions["experiment"] == "whole") & (predictions["split"] == "random")]
+    per_cell = whole.groupby(["view", "metric"])["poi_id"].nunique()
+    assert per_cell.nunique() == 1 and per_cell.iloc[0] > 50
+    cv = json.loads((root / "results" / "cv" / "metrics.json").read_text())
+    assert set(cv["rmse"]) == {"random", "spatial"}
+    assert {"ugv", "uav"} <= set(cv["rmse"]["spatial"]["whole"])
+    assert len(check["findings"]["learned_vs_oracle"]) == 6
+    assert (root / "tables" / "table1.tex").read_text().count(r"\bottomrule") == 1
     # a second repro has nothing to do: every stage's inputs are what the lock recorded
     again = subprocess.run(dvc + ["status"], cwd=root, capture_output=True, text=True, check=True)
     assert "changed" not in again.stdout, again.stdout

@@ -14,6 +14,7 @@ from uavterrain.model import TerrainPredictor
 from uavterrain.training import (
     TrainingError,
     load_checkpoint,
+    predict,
     run_epoch,
     save_checkpoint,
     train_model,
@@ -116,3 +117,38 @@ def test_bad_hyperparameters_refused() -> None:
     train_ds, val_ds, _ = make_datasets()
     with pytest.raises(TrainingError, match="epochs"):
         train_model(TerrainPredictor(), train_ds, val_ds, 0, 4, 1e-3, 0, CPU, progress=False)
+
+
+def test_bf16_predictions_track_fp32_and_keep_dataset_order() -> None:
+    _, val_ds, _ = make_datasets(px=64)
+    torch.manual_seed(0)
+    model = TerrainPredictor(outputs=3).eval()
+    full = predict(model, val_ds, CPU, batch_size=1, precision="fp32")
+    with torch.no_grad():
+        direct = model(torch.stack([val_ds[i][0] for i in range(len(val_ds))])).numpy()
+    np.testing.assert_allclose(full, direct, rtol=1e-5, atol=1e-6)  # batch 1 vs all: same order
+    mixed = predict(model, val_ds, CPU, precision="bf16")
+    # bf16 keeps 8 bits of mantissa: outputs of a sigmoid agree to about 1e-2
+    np.testing.assert_allclose(mixed, full, atol=2e-2)
+    assert mixed.dtype == np.float64 and mixed.shape == (len(val_ds), 3)
+
+
+def test_onecycle_training_learns_the_brightness_cue() -> None:
+    """The synthetic cue (left half brightens with m_z) is learnable: after training with the
+    one-cycle schedule the training loss falls well below its first epoch's."""
+    train_ds, val_ds, _ = make_datasets()
+    torch.manual_seed(0)
+    _, history = train_model(TerrainPredictor(outputs=3), train_ds, val_ds, epochs=6,
+                             batch_size=4, lr=1e-3, seed=0, device=CPU, progress=False,
+                             schedule="onecycle")
+    assert history[-1]["train_loss"] < 0.5 * history[0]["train_loss"]
+
+
+def test_unknown_precision_and_schedule_refused() -> None:
+    train_ds, val_ds, _ = make_datasets()
+    with pytest.raises(TrainingError, match="precision"):
+        train_model(TerrainPredictor(), train_ds, val_ds, 1, 4, 1e-3, 0, CPU, progress=False,
+                    precision="fp8")
+    with pytest.raises(TrainingError, match="schedule"):
+        train_model(TerrainPredictor(), train_ds, val_ds, 1, 4, 1e-3, 0, CPU, progress=False,
+                    schedule="step")

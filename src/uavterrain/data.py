@@ -143,7 +143,8 @@ class PatchDataset(torch.utils.data.Dataset):
 
     def __init__(self, index: pd.DataFrame, array: np.ndarray, labels: pd.DataFrame,
                  poi_ids: Sequence[str], view: str, scaler: LabelScaler, size_px: int,
-                 rng_seed: int, max_distance_m: float | None = None) -> None:
+                 rng_seed: int, max_distance_m: float | None = None,
+                 augment: bool = False) -> None:
         if isinstance(size_px, bool) or not isinstance(size_px, int) or size_px < 1:
             raise DataError(f"size_px must be a positive integer, got {size_px!r}")
         self.poi_ids = list(poi_ids)
@@ -163,6 +164,7 @@ class PatchDataset(torch.utils.data.Dataset):
             select_labels(labels, self.poi_ids, scaler.metrics)).astype(np.float32)
         self.size_px = size_px
         self.rng_seed = int(rng_seed)
+        self.augment = bool(augment)
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -171,14 +173,29 @@ class PatchDataset(torch.utils.data.Dataset):
     def __len__(self) -> int:
         return len(self.poi_ids)
 
-    def draw_row(self, item: int) -> int:
-        """The array row shown for ``item`` at the current epoch."""
+    def draw(self, item: int) -> tuple[int, bool, bool]:
+        """The array row shown for ``item`` at the current epoch, and whether it is mirrored
+        left-right and front-back (only with ``augment``)."""
         rows = self.view_rows[item]
         rng = np.random.default_rng((self.rng_seed, self.epoch, item))
-        return int(rows[rng.integers(len(rows))])
+        row = int(rows[rng.integers(len(rows))])
+        if not self.augment:
+            return row, False, False
+        flip_lr, flip_fb = rng.integers(2, size=2).astype(bool)
+        return row, bool(flip_lr), bool(flip_fb)
+
+    def draw_row(self, item: int) -> int:
+        return self.draw(item)[0]
 
     def __getitem__(self, item: int) -> tuple[torch.Tensor, torch.Tensor]:
-        image = prepare_patch(self.array[self.draw_row(item)], self.size_px)
+        row, flip_lr, flip_fb = self.draw(item)
+        image = prepare_patch(self.array[row], self.size_px)
+        # the Warthog is left-right symmetric and its labels do not depend on the direction a
+        # patch is crossed, so both mirror images are the same ground for the labels
+        if flip_lr:
+            image = image.flip(-1)
+        if flip_fb:
+            image = image.flip(-2)
         return image, torch.from_numpy(self.targets[item])
 
 
@@ -212,7 +229,8 @@ def spatial_folds(pois: pd.DataFrame, k: int, block_m: float, rng: np.random.Gen
     Rule: the plane is cut into square cells of ``block_m`` (per ``group_column`` value when given,
     e.g. a site: places that are physically apart; ``None`` treats all POIs as one plane, which is
     never leaky but drops more). Cells are shuffled by ``rng`` and each goes to the fold holding
-    the fewest POIs so far. Then every pair of POIs in different folds whose centres are within
+    the fewest POIs of its group so far (ties: the fewest overall), so every group — a site, a
+    terrain — is spread over the folds and a fold restricted to one terrain is rarely empty. Then every pair of POIs in different folds whose centres are within
     :func:`overlap_distance_m` (``size_m``·√2) is resolved by dropping the POI whose cell came
     later in the shuffle (a random order of cells, so the losses spread over all folds instead of
     piling onto one); dropped POIs are in no fold (neither trained nor scored). Every such pair
@@ -233,13 +251,17 @@ def spatial_folds(pois: pd.DataFrame, k: int, block_m: float, rng: np.random.Gen
     keys = pd.MultiIndex.from_arrays([group, cell[:, 0], cell[:, 1]])
     codes, uniques = pd.factorize(keys, sort=True)
     counts = np.bincount(codes, minlength=len(uniques))
+    group_of_cell = pd.factorize(uniques.get_level_values(0))[0]
     fold_of_cell = np.empty(len(uniques), dtype=np.int64)
     rank_of_cell = np.empty(len(uniques), dtype=np.int64)
     sizes = np.zeros(k, dtype=np.int64)
+    group_sizes = np.zeros((group_of_cell.max() + 1, k), dtype=np.int64)
     for rank, c in enumerate(rng.permutation(len(uniques))):
-        f = int(np.argmin(sizes))
+        g = group_of_cell[c]
+        f = int(np.lexsort((sizes, group_sizes[g]))[0])
         fold_of_cell[c], rank_of_cell[c] = f, rank
         sizes[f] += counts[c]
+        group_sizes[g, f] += counts[c]
     fold, rank = fold_of_cell[codes], rank_of_cell[codes]
     keep = np.ones(len(pois), dtype=bool)
     for gname in np.unique(group):
@@ -276,3 +298,20 @@ def validation_split(train_ids: Sequence[str], fraction: float = 0.1,
     val = sorted(ids[i] for i in order[:n_val])
     train = sorted(ids[i] for i in order[n_val:])
     return train, val
+
+
+def spatial_validation_split(pois: pd.DataFrame, train_ids: Sequence[str], fraction: float,
+                             block_m: float, rng: np.random.Generator,
+                             size_m: float = PATCH_SIZE_M,
+                             group_column: str | None = None) -> tuple[list[str], list[str]]:
+    """``(train, validation)`` for the spatial split mode: the validation share is made of whole
+    blocks too (one of ``round(1 / fraction)`` spatial folds of the training POIs), so the
+    checkpoint is chosen on ground the model has not seen, as it will be scored. POIs that
+    overlap the validation blocks are dropped from both parts."""
+    if not 0.0 < fraction < 0.5:
+        raise DataError(f"fraction must lie in (0, 0.5), got {fraction!r}")
+    subset = pois[pois["poi_id"].isin(set(train_ids))]
+    if len(subset) != len(set(train_ids)):
+        raise DataError("some training POIs are missing from the POI table")
+    parts = spatial_folds(subset, round(1.0 / fraction), block_m, rng, size_m, group_column)
+    return sorted(p for part in parts[1:] for p in part), parts[0]

@@ -1,6 +1,12 @@
 """Training the terrain predictor: a plain loop (Adam, MSE on normalised labels), the checkpoint
 with the lowest validation loss kept, and model files that load with ``weights_only=True``.
 
+Precision: ``fp32``, or ``bf16`` mixed precision (autocast; weights, optimiser state and the loss
+stay float32), which with channels-last tensors runs ResNet18 about 1.3x faster on CPUs with
+AVX512-BF16/AMX and is the usual choice on recent GPUs. Schedule: ``constant`` (the paper's single
+learning rate) or ``onecycle`` (warm-up then cosine decay to zero, which learns far more in the
+few epochs a CPU can afford).
+
 Determinism: the seed fixes torch's RNG, the DataLoader's shuffling generator and (through
 :meth:`PatchDataset.set_epoch`) the views drawn; data loading stays in the main process and
 deterministic algorithms are enforced for the duration of the call (on CUDA only as warnings, since
@@ -17,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
@@ -25,6 +32,8 @@ from uavterrain.data import LabelScaler
 from uavterrain.model import TerrainPredictor
 
 CHECKPOINT_FORMAT = 1
+PRECISIONS = ("fp32", "bf16")
+SCHEDULES = ("constant", "onecycle")
 
 
 class TrainingError(ValueError):
@@ -44,6 +53,37 @@ def deterministic_algorithms(device: torch.device) -> Iterator[None]:
         torch.use_deterministic_algorithms(was_on, warn_only=was_warn)
 
 
+@contextmanager
+def autocast(device: torch.device, precision: str) -> Iterator[None]:
+    """Mixed precision inside the block when ``precision`` is ``bf16``."""
+    if precision not in PRECISIONS:
+        raise TrainingError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
+        yield
+
+
+def to_device(images: torch.Tensor, device: torch.device, precision: str) -> torch.Tensor:
+    """Images on ``device``, channels-last under bf16 (the layout oneDNN/cuDNN run fastest)."""
+    images = images.to(device)
+    if precision == "bf16":
+        images = images.contiguous(memory_format=torch.channels_last)
+    return images
+
+
+def onecycle_factor(step: int, total_steps: int, warmup: float = 0.25) -> float:
+    """Learning-rate factor at optimiser step ``step`` (from 0) of ``total_steps``: linear warm-up
+    over the first ``warmup`` share, then a cosine decay towards zero.
+
+    >>> [round(onecycle_factor(s, 8), 3) for s in range(8)]
+    [0.5, 1.0, 1.0, 0.933, 0.75, 0.5, 0.25, 0.067]
+    """
+    warm = max(1, round(warmup * total_steps))
+    if step < warm:
+        return (step + 1) / warm
+    progress = (step - warm) / max(1, total_steps - warm)
+    return 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
 def make_loader(dataset: Dataset, batch_size: int, shuffle: bool, seed: int) -> DataLoader:
     generator = torch.Generator().manual_seed(seed)
     return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, num_workers=0,
@@ -51,20 +91,26 @@ def make_loader(dataset: Dataset, batch_size: int, shuffle: bool, seed: int) -> 
 
 
 def run_epoch(model: nn.Module, loader: DataLoader, device: torch.device,
-              optimizer: torch.optim.Optimizer | None = None) -> float:
-    """Mean MSE per sample over ``loader``; trains when ``optimizer`` is given."""
+              optimizer: torch.optim.Optimizer | None = None, precision: str = "fp32",
+              scheduler: torch.optim.lr_scheduler.LRScheduler | None = None) -> float:
+    """Mean MSE per sample over ``loader``; trains when ``optimizer`` is given (stepping
+    ``scheduler`` after every batch)."""
     training = optimizer is not None
     model.train(training)
     total, count = 0.0, 0
     loss_fn = nn.MSELoss()
     with torch.set_grad_enabled(training):
         for images, targets in loader:  # (B, 3, S, S), (B, M)
-            images, targets = images.to(device), targets.to(device)
-            loss = loss_fn(model(images), targets)
+            images, targets = to_device(images, device, precision), targets.to(device)
+            with autocast(device, precision):
+                outputs = model(images)
+            loss = loss_fn(outputs.float(), targets)
             if training:
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
+                if scheduler is not None:
+                    scheduler.step()
             total += float(loss.detach()) * len(images)
             count += len(images)
     if count == 0:
@@ -74,32 +120,44 @@ def run_epoch(model: nn.Module, loader: DataLoader, device: torch.device,
 
 def train_model(model: nn.Module, train_ds: Dataset, val_ds: Dataset, epochs: int,
                 batch_size: int, lr: float, seed: int, device: torch.device,
-                progress: bool = True) -> tuple[nn.Module, list[dict[str, float | int]]]:
+                progress: bool = True, precision: str = "fp32", schedule: str = "constant",
+                desc: str = "train") -> tuple[nn.Module, list[dict[str, float | int]]]:
     """Train with Adam + MSE and return the model holding the weights of its best validation epoch,
     with the per-epoch history ``[{epoch, train_loss, val_loss}, ...]`` (epochs from 1; rows for a
-    DVC plots CSV)."""
+    DVC plots CSV). ``lr`` is the constant rate, or the peak of the one-cycle schedule."""
     for name, value in (("epochs", epochs), ("batch_size", batch_size)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise TrainingError(f"{name} must be a positive integer, got {value!r}")
     if not lr > 0:
         raise TrainingError(f"lr must be > 0, got {lr!r}")
+    if precision not in PRECISIONS:
+        raise TrainingError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    if schedule not in SCHEDULES:
+        raise TrainingError(f"schedule must be one of {SCHEDULES}, got {schedule!r}")
     torch.manual_seed(seed)
     model = model.to(device)
+    if precision == "bf16":
+        model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
     train_loader = make_loader(train_ds, batch_size, shuffle=True, seed=seed)
     val_loader = make_loader(val_ds, batch_size, shuffle=False, seed=seed)
+    scheduler = None
+    if schedule == "onecycle":
+        total = epochs * len(train_loader)
+        scheduler = torch.optim.lr_scheduler.LambdaLR(
+            optimizer, lambda step: onecycle_factor(step, total))
     history: list[dict[str, float | int]] = []
     best_loss, best_state = math.inf, None
     bar = None
     if progress:
         from tqdm.auto import tqdm  # only the interactive path needs it
-        bar = tqdm(total=epochs, desc="train", unit="epoch")
+        bar = tqdm(total=epochs, desc=desc, unit="epoch", leave=False)
     with deterministic_algorithms(device):
         for epoch in range(1, epochs + 1):
             if hasattr(train_ds, "set_epoch"):
                 train_ds.set_epoch(epoch)
-            train_loss = run_epoch(model, train_loader, device, optimizer)
-            val_loss = run_epoch(model, val_loader, device)
+            train_loss = run_epoch(model, train_loader, device, optimizer, precision, scheduler)
+            val_loss = run_epoch(model, val_loader, device, precision=precision)
             history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss})
             if val_loss < best_loss:
                 best_loss = val_loss
@@ -113,6 +171,22 @@ def train_model(model: nn.Module, train_ds: Dataset, val_ds: Dataset, epochs: in
         raise TrainingError("validation loss was never finite; no checkpoint to keep")
     model.load_state_dict(best_state)
     return model, history
+
+
+def predict(model: nn.Module, dataset: Dataset, device: torch.device, batch_size: int = 256,
+            precision: str = "fp32") -> np.ndarray:
+    """``(N, M)`` float64 predictions (normalised units) for the items of ``dataset`` in order."""
+    model = model.to(device).eval()
+    loader = make_loader(dataset, batch_size, shuffle=False, seed=0)
+    chunks = []
+    with torch.no_grad():
+        for images, _ in loader:
+            with autocast(device, precision):
+                outputs = model(to_device(images, device, precision))
+            chunks.append(outputs.float().cpu().numpy())
+    if not chunks:
+        raise TrainingError("nothing to predict: the dataset is empty")
+    return np.concatenate(chunks).astype(np.float64)
 
 
 def _check_plain(value: Any, where: str) -> None:

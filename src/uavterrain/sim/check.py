@@ -161,7 +161,36 @@ def findings(root: Path) -> dict[str, Any]:
         pois = pois[pois.poi_id.isin(labels.poi_id)]
         floor = compute_oracle_floor(read_patch_features(root / "data" / "sim_truth", pois), labels, pois)
         out["oracle_floor"] = floor.round(4).to_dict(orient="records")
+        cv = root / "results" / "cv" / "metrics.json"
+        if cv.is_file():
+            out["learned_vs_oracle"] = learned_against_oracle(
+                json.loads(cv.read_text(encoding="utf-8")), floor)
     return out
+
+
+def learned_against_oracle(cv_metrics: dict[str, Any], floor: pd.DataFrame) -> list[dict[str, Any]]:
+    """The trained predictor's Whole-row RMSE (both views, each split) beside the oracle floor and
+    the constant predictor: how much of the learnable signal the images delivered."""
+    rows = []
+    oracle = floor.set_index(["experiment", "metric"])
+    for split, experiments in cv_metrics.get("rmse", {}).items():
+        whole = experiments.get("whole", {})
+        for metric in ("m_z", "m_omega", "m_p"):
+            if ("whole", metric) not in oracle.index or not all(metric in whole.get(v, {})
+                                                               for v in ("ugv", "uav")):
+                continue
+            o = oracle.loc[("whole", metric)]
+            constant = whole["uav"][metric]["constant"]
+            row = {"split": split, "metric": metric, "rmse_oracle": float(o["rmse_oracle"]),
+                   "rmse_constant": float(constant)}
+            for view in ("ugv", "uav"):
+                learned = whole[view][metric]["rmse"]
+                row[f"rmse_{view}"] = float(learned)
+                # share of the constant-to-oracle gap the images closed
+                gap = constant - float(o["rmse_oracle"])
+                row[f"gap_closed_{view}"] = float((constant - learned) / gap) if gap > 0 else None
+            rows.append(row)
+    return rows
 
 
 def write_results(path: Path, results: dict[str, Any]) -> None:

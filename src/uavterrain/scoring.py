@@ -1,0 +1,173 @@
+"""Scores of the cross-validated predictions (``results/cv/predictions.parquet``): RMSE per fold and
+its spread, the constant predictor beside it, the improvement of one view over the other, how a
+pooled RMSE relates to its subsets', and a paired block-bootstrap interval for UAV against UGV.
+
+All RMSEs are in the normalised units of the experiment that produced the predictions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+CELL = ["experiment", "split", "view", "metric"]
+
+
+class ScoringError(ValueError):
+    """Predictions are missing columns or cannot be paired."""
+
+
+def _require(table: pd.DataFrame, columns: Sequence[str], what: str) -> None:
+    lacking = [c for c in columns if c not in table.columns]
+    if lacking:
+        raise ScoringError(f"{what} lacks the columns {lacking}")
+
+
+def rmse(error: np.ndarray) -> float:
+    """Root mean square of ``error``.
+
+    >>> rmse(np.array([3.0, -4.0]))
+    3.5355...
+    """
+    error = np.asarray(error, dtype=np.float64)
+    if error.size == 0:
+        raise ScoringError("RMSE of nothing")
+    return float(np.sqrt(np.mean(error**2)))
+
+
+def score_folds(predictions: pd.DataFrame) -> pd.DataFrame:
+    """One row per (experiment, split, view, metric, fold): ``n``, ``rmse`` of the predictor,
+    ``rmse_constant`` of the training-mean predictor and (when the column is there)
+    ``rmse_terrain`` of the terrain-mean predictor, on the same held-out POIs."""
+    _require(predictions, CELL + ["fold", "label", "prediction", "constant"], "predictions")
+    label = predictions["label"]
+    err = predictions.assign(se=(predictions["prediction"] - label) ** 2,
+                             se_constant=(predictions["constant"] - label) ** 2)
+    aggregations = {"n": ("se", "size"), "mse": ("se", "mean"),
+                    "mse_constant": ("se_constant", "mean")}
+    if "terrain_mean" in predictions.columns:
+        err["se_terrain"] = (predictions["terrain_mean"] - label) ** 2
+        aggregations["mse_terrain"] = ("se_terrain", "mean")
+    table = err.groupby(CELL + ["fold"], sort=True).agg(**aggregations)
+    for name in ("", "_constant", "_terrain"):
+        if f"mse{name}" in table.columns:
+            table[f"rmse{name}"] = np.sqrt(table.pop(f"mse{name}"))
+    return table.reset_index()
+
+
+def summarise_folds(fold_scores: pd.DataFrame) -> pd.DataFrame:
+    """Mean and sample standard deviation (ddof = 1) over folds of both RMSEs, per cell."""
+    _require(fold_scores, CELL + ["fold", "n", "rmse", "rmse_constant"], "fold scores")
+    grouped = fold_scores.groupby(CELL, sort=True)
+    table = grouped.agg(folds=("fold", "nunique"), n=("n", "sum"),
+                        rmse_mean=("rmse", "mean"), rmse_std=("rmse", "std"),
+                        constant_mean=("rmse_constant", "mean"),
+                        constant_std=("rmse_constant", "std"))
+    table["ratio_to_constant"] = table["rmse_mean"] / table["constant_mean"]
+    if "rmse_terrain" in fold_scores.columns:
+        table["terrain_mean"] = grouped["rmse_terrain"].mean()
+        table["ratio_to_terrain_mean"] = table["rmse_mean"] / table["terrain_mean"]
+    return table.reset_index()
+
+
+def view_improvement(summary: pd.DataFrame, column: str = "rmse_mean") -> pd.DataFrame:
+    """``(UGV − UAV) / UGV`` of ``column`` per (experiment, split, metric): positive when the
+    aerial view has the lower error (the paper's "% better")."""
+    _require(summary, CELL + [column], "summary")
+    wide = summary.pivot_table(index=["experiment", "split", "metric"], columns="view",
+                               values=column)
+    if not {"ugv", "uav"} <= set(wide.columns):
+        raise ScoringError("both views are needed to compare them")
+    wide["improvement"] = (wide["ugv"] - wide["uav"]) / wide["ugv"]
+    return wide.reset_index().rename_axis(columns=None)
+
+
+def subset_decomposition(predictions: pd.DataFrame, experiment: str = "whole") -> pd.DataFrame:
+    """RMSE of one experiment's predictions within each terrain, with the terrain's share of the
+    held-out POIs, and the pooled RMSE, per (split, view, metric).
+
+    A pooled MSE is the share-weighted mean of its subsets' MSEs (same model, same
+    normalisation), so the pooled RMSE always lies between the smallest and the largest subset
+    RMSE; ``pooled_check`` recomputes it from the subsets.
+    """
+    _require(predictions, CELL + ["terrain", "label", "prediction"], "predictions")
+    rows = predictions[predictions["experiment"] == experiment]
+    if rows.empty:
+        raise ScoringError(f"no predictions of the experiment {experiment!r}")
+    rows = rows.assign(se=(rows["prediction"] - rows["label"]) ** 2)
+    keys = ["split", "view", "metric"]
+    per_terrain = rows.groupby(keys + ["terrain"]).agg(n=("se", "size"), mse=("se", "mean"))
+    per_terrain["share"] = per_terrain["n"] / per_terrain.groupby(level=keys)["n"].transform("sum")
+    per_terrain["rmse"] = np.sqrt(per_terrain["mse"])
+    pooled = rows.groupby(keys)["se"].mean().pipe(np.sqrt).rename("pooled_rmse")
+    check = (per_terrain["share"] * per_terrain["mse"]).groupby(level=keys).sum().pipe(np.sqrt)
+    out = per_terrain.reset_index().merge(pooled.reset_index(), on=keys)
+    out = out.merge(check.rename("pooled_check").reset_index(), on=keys)
+    return out.drop(columns="mse")
+
+
+def spatial_blocks(pois: pd.DataFrame, block_m: float) -> pd.Series:
+    """Block label per POI id: the session and the ``block_m`` grid cell of its position."""
+    _require(pois, ["poi_id", "session", "x", "y"], "pois")
+    if not block_m > 0:
+        raise ScoringError(f"block_m must be > 0, got {block_m!r}")
+    cx = np.floor(pois["x"].to_numpy() / block_m).astype(np.int64)
+    cy = np.floor(pois["y"].to_numpy() / block_m).astype(np.int64)
+    labels = [f"{s}/{i}/{j}" for s, i, j in zip(pois["session"], cx, cy)]
+    return pd.Series(labels, index=pois["poi_id"].to_numpy(), name="block")
+
+
+def paired_errors(predictions: pd.DataFrame, experiment: str, split: str,
+                  metric: str) -> pd.DataFrame:
+    """Squared errors of both views per held-out POI: columns ``ugv``, ``uav``, index poi_id."""
+    rows = predictions[(predictions["experiment"] == experiment) & (predictions["split"] == split)
+                       & (predictions["metric"] == metric)]
+    rows = rows.assign(se=(rows["prediction"] - rows["label"]) ** 2)
+    wide = rows.pivot_table(index="poi_id", columns="view", values="se", aggfunc="mean")
+    if not {"ugv", "uav"} <= set(wide.columns):
+        raise ScoringError(f"{experiment}/{split}/{metric}: both views are needed")
+    unpaired = wide[["ugv", "uav"]].isna().any(axis=1)
+    if unpaired.any():
+        raise ScoringError(f"{experiment}/{split}/{metric}: {int(unpaired.sum())} POIs are "
+                           "scored from one view only")
+    return wide[["ugv", "uav"]]
+
+
+def block_bootstrap_improvement(errors: pd.DataFrame, blocks: pd.Series, n_boot: int,
+                                rng: np.random.Generator, level: float = 0.95) -> dict[str, float]:
+    """Paired block bootstrap of ``(RMSE_UGV − RMSE_UAV) / RMSE_UGV`` over POIs pooled across folds.
+
+    ``errors``: squared errors per POI (:func:`paired_errors`); ``blocks``: block label per POI
+    (:func:`spatial_blocks`). Whole blocks are resampled with replacement, both views together,
+    so the interval respects that neighbouring patches overlap and that the views are paired.
+    Returns the point estimate, the percentile interval and ``share_not_better``: the share of
+    resamples in which UAV is not better (a one-sided bootstrap p-value).
+    """
+    if n_boot < 100:
+        raise ScoringError(f"n_boot must be ≥ 100, got {n_boot}")
+    missing = errors.index.difference(blocks.index)
+    if len(missing):
+        raise ScoringError(f"{len(missing)} POIs have no block, e.g. {list(missing[:3])}")
+    codes, uniques = pd.factorize(blocks.loc[errors.index].to_numpy())
+    n_blocks = len(uniques)
+    count = np.bincount(codes, minlength=n_blocks).astype(np.float64)
+    sse = {v: np.bincount(codes, weights=errors[v].to_numpy(), minlength=n_blocks)
+           for v in ("ugv", "uav")}
+    draws = rng.integers(n_blocks, size=(n_boot, n_blocks))
+    weights = np.stack([np.bincount(d, minlength=n_blocks) for d in draws]).astype(np.float64)
+    n = weights @ count
+    ugv, uav = np.sqrt(weights @ sse["ugv"] / n), np.sqrt(weights @ sse["uav"] / n)
+    boot = (ugv - uav) / ugv
+    r_ugv, r_uav = rmse_from_sse(sse["ugv"], count), rmse_from_sse(sse["uav"], count)
+    alpha = (1.0 - level) / 2.0
+    low, high = np.quantile(boot, [alpha, 1.0 - alpha])
+    return {"rmse_ugv": r_ugv, "rmse_uav": r_uav, "improvement": (r_ugv - r_uav) / r_ugv,
+            "ci_low": float(low), "ci_high": float(high), "level": level,
+            "share_not_better": float(np.mean(boot <= 0.0)), "blocks": n_blocks,
+            "pois": int(count.sum()), "n_boot": n_boot}
+
+
+def rmse_from_sse(sse: np.ndarray, count: np.ndarray) -> float:
+    return float(np.sqrt(np.sum(sse) / np.sum(count)))

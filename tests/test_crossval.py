@@ -1,0 +1,232 @@
+"""The cross-validation protocol of Table I on a tiny synthetic campaign: pairing, row experiments
+sharing one partition, no leakage of held-out labels, a constant predictor recomputed by hand, and
+reproducibility from a seed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from uavterrain.crossval import (
+    PREDICTION_COLUMNS,
+    CrossValConfig,
+    CrossValData,
+    CrossValError,
+    Experiment,
+    plan_experiments,
+    restrict_folds,
+    run_crossval,
+)
+from uavterrain.data import overlap_distance_m
+from uavterrain.training import load_checkpoint
+
+torch.set_num_threads(2)
+CPU = torch.device("cpu")
+
+
+def make_campaign(px: int = 16, seed: int = 0) -> CrossValData:
+    """Two sessions (terrains) of POIs on 0.3 m-spaced lines; 2 UAV views each and 2 UGV views
+    (one within 5 m, one beyond); one POI has no near UGV view, one no UAV view."""
+    rng = np.random.default_rng(seed)
+    pois, index, labels = [], [], []
+    rows = {"ugv": 0, "uav": 0}
+    for session, terrain in (("s1", "gravel"), ("s2", "vegetation")):
+        for line in range(4):
+            for step in range(12):
+                poi = f"{session}-{line}-{step:02d}"
+                pois.append({"poi_id": poi, "session": session, "terrain": terrain,
+                             "t": float(step), "x": 0.3 * step + 8.0 * (line % 2),
+                             "y": 8.0 * (line // 2), "heading": 0.0})
+                labels.append({"poi_id": poi, "m_z": rng.uniform(0, 2),
+                               "m_omega": rng.uniform(0, 0.3), "m_p": rng.uniform(100, 900)})
+                for view, distances in (("ugv", (2.0, 7.0)), ("uav", (np.nan, np.nan))):
+                    if poi == "s1-0-00" and view == "ugv":
+                        distances = (6.0, 8.0)  # no UGV view within 5 m: not paired
+                    if poi == "s2-0-00" and view == "uav":
+                        continue  # no UAV view: not paired
+                    for d in distances:
+                        index.append({"poi_id": poi, "view": view, "distance_m": d,
+                                      "row": rows[view]})
+                        rows[view] += 1
+    index = pd.DataFrame(index)
+    arrays = {v: rng.integers(0, 256, size=(n, px, px, 3), dtype=np.uint8)
+              for v, n in rows.items()}
+    return CrossValData(index, arrays, pd.DataFrame(labels), pd.DataFrame(pois))
+
+
+PARAMS = {"seed": 3, "folds": 3, "validation_fraction": 0.2, "ugv_max_distance_m": 5.0,
+          "block_m": 2.5, "splits": ["random", "spatial"], "spatial_rows": "whole",
+          "networks": "joint", "subset_init": "whole", "epochs": 1, "subset_epochs": 1,
+          "batch_size": 16, "lr": 1e-3, "schedule": "onecycle", "precision": "fp32", "augment": True,
+          "size_px": None, "weights_path": None, "save_models": "all"}
+
+
+def config(**changes) -> CrossValConfig:
+    return CrossValConfig.from_params({**PARAMS, **changes})
+
+
+@pytest.fixture(scope="module")
+def campaign() -> CrossValData:
+    return make_campaign()
+
+
+@pytest.fixture(scope="module")
+def run(campaign: CrossValData, tmp_path_factory: pytest.TempPathFactory):
+    models = tmp_path_factory.mktemp("models")
+    return run_crossval(campaign, config(), CPU, models_dir=models, progress=False), models
+
+
+def test_plan_puts_whole_rows_first() -> None:
+    plan = plan_experiments(config(), ["gravel", "vegetation"])
+    assert plan[:2] == [Experiment("whole", "random"), Experiment("whole", "spatial")]
+    assert [e.split for e in plan[2:]] == ["random", "random"]
+    every = plan_experiments(config(spatial_rows="all"), ["gravel", "vegetation"])
+    assert len(every) == 6 and Experiment("vegetation", "spatial") in every
+
+
+def test_config_refuses_unknown_keys_and_choices() -> None:
+    with pytest.raises(CrossValError, match="unknown keys"):
+        CrossValConfig.from_params({**PARAMS, "epoch": 3})
+    with pytest.raises(CrossValError, match="networks"):
+        config(networks="shared")
+    with pytest.raises(CrossValError, match="splits"):
+        config(splits=["leave-one-out"])
+
+
+def test_restricted_empty_fold_is_named() -> None:
+    with pytest.raises(CrossValError, match="mossy-random: folds \\[1\\]"):
+        restrict_folds([["a"], ["b"]], {"a"}, "mossy-random")
+
+
+def test_predictions_score_every_paired_poi_once_from_both_views(run, campaign) -> None:
+    result, _ = run
+    predictions = result.predictions
+    assert tuple(predictions.columns) == PREDICTION_COLUMNS
+    paired = {p for p in campaign.pois["poi_id"] if p not in ("s1-0-00", "s2-0-00")}
+    for (experiment, split, view, metric), cell in predictions.groupby(
+            ["experiment", "split", "view", "metric"]):
+        assert not cell["poi_id"].duplicated().any()
+        if experiment == "whole" and split == "random":
+            assert set(cell["poi_id"]) == paired
+        if experiment != "whole":
+            assert set(cell["terrain"]) == {experiment}
+    # the two views are scored on the same held-out POIs, fold by fold
+    by_view = predictions.groupby(["experiment", "split", "metric", "fold", "view"])["poi_id"] \
+        .apply(frozenset).unstack("view")
+    assert (by_view["ugv"] == by_view["uav"]).all()
+    assert predictions["prediction"].between(0.0, 1.0).all()
+
+
+def test_spatial_held_out_patches_never_overlap_training_patches(run, campaign) -> None:
+    result, _ = run
+    xy = campaign.pois.set_index("poi_id")[["x", "y"]]
+    spatial = result.predictions[(result.predictions["split"] == "spatial")
+                                 & (result.predictions["metric"] == "m_z")
+                                 & (result.predictions["view"] == "uav")]
+    session = campaign.pois.set_index("poi_id")["session"]
+    for fold, held in spatial.groupby("fold"):
+        others = spatial[spatial["fold"] != fold]["poi_id"]
+        for s in ("s1", "s2"):
+            a = xy.loc[[p for p in held["poi_id"] if session[p] == s]].to_numpy()
+            b = xy.loc[[p for p in others if session[p] == s]].to_numpy()
+            if len(a) and len(b):
+                gap = np.linalg.norm(a[:, None] - b[None], axis=-1).min()
+                assert gap >= overlap_distance_m()
+
+
+def test_terrain_rows_share_the_whole_partition(run) -> None:
+    _, models = run
+    for terrain in ("gravel", "vegetation"):
+        for fold in range(3):
+            row = load_checkpoint(models / f"{terrain}-random-uav-joint-fold{fold}.pt").meta
+            whole = load_checkpoint(models / f"whole-random-uav-joint-fold{fold}.pt").meta
+            # the terrain model started from this Whole model: it never saw these POIs
+            assert set(row["held_out"]) <= set(whole["held_out"])
+            assert all(p.startswith("s1" if terrain == "gravel" else "s2")
+                       for p in row["held_out"])
+
+
+def test_constant_predictor_and_scaler_recomputed_by_hand(run, campaign) -> None:
+    result, models = run
+    labels = campaign.labels.set_index("poi_id")
+    rows = result.predictions[(result.predictions["experiment"] == "gravel")
+                              & (result.predictions["metric"] == "m_p")
+                              & (result.predictions["view"] == "ugv")]
+    members = set(rows["poi_id"])
+    for fold, held in rows.groupby("fold"):
+        training = sorted(members - set(held["poi_id"]))
+        raw = labels.loc[training, "m_p"].to_numpy()
+        low, high = raw.min(), raw.max()
+        assert held["constant"].iloc[0] == pytest.approx(((raw - low) / (high - low)).mean())
+        expected = (labels.loc[held["poi_id"], "m_p"].to_numpy() - low) / (high - low)
+        np.testing.assert_allclose(held["label"], expected, rtol=1e-6)
+        scaler = load_checkpoint(models / f"gravel-random-ugv-joint-fold{fold}.pt").scaler
+        assert scaler.low[2] == pytest.approx(low) and scaler.high[2] == pytest.approx(high)
+
+
+def test_held_out_labels_do_not_leak_into_training(campaign, run) -> None:
+    """Make the held-out labels of Whole fold 0 absurd: everything fitted on the training folds
+    (scaler, constant predictor, the trained model's predictions) must stay as it was."""
+    result, _ = run
+    first = result.predictions[(result.predictions["experiment"] == "whole")
+                               & (result.predictions["split"] == "random")]
+    held = set(first[first["fold"] == 0]["poi_id"])
+    labels = campaign.labels.copy()
+    extreme = labels["poi_id"].isin(held)
+    labels.loc[extreme, ["m_z", "m_omega", "m_p"]] = 1e6
+    poisoned = CrossValData(campaign.index, campaign.arrays, labels, campaign.pois)
+    again = run_crossval(poisoned, config(splits=["random"]), CPU, progress=False).predictions
+    key = ["experiment", "split", "fold", "view", "metric", "poi_id"]
+    before = first[first["fold"] == 0].set_index(key).sort_index()
+    after = again[(again["experiment"] == "whole") & (again["fold"] == 0)].set_index(key) \
+        .sort_index()
+    np.testing.assert_array_equal(after["prediction"], before["prediction"])
+    np.testing.assert_array_equal(after["constant"], before["constant"])
+    assert (after["label"] > 1e3).all()  # only the held-out labels themselves moved
+    # the other folds trained on the poisoned labels: their scaler and constant did move
+    other = again[(again["experiment"] == "whole") & (again["fold"] == 1)]
+    assert not np.allclose(other["constant"].to_numpy(),
+                           first[first["fold"] == 1]["constant"].to_numpy())
+
+
+def test_two_runs_with_one_seed_are_identical(campaign) -> None:
+    small = config(splits=["random"])
+    a = run_crossval(campaign, small, CPU, progress=False).predictions
+    b = run_crossval(campaign, small, CPU, progress=False).predictions
+    pd.testing.assert_frame_equal(a, b)
+    other = run_crossval(campaign, config(splits=["random"], seed=4), CPU,
+                         progress=False).predictions
+    assert not np.array_equal(a["prediction"].to_numpy(), other["prediction"].to_numpy())
+
+
+def test_per_metric_networks_give_one_network_per_view_and_metric(campaign,
+                                                                 tmp_path: Path) -> None:
+    run_crossval(campaign, config(splits=["random"], networks="per_metric",
+                                  subset_init="scratch", save_models="whole"), CPU,
+                 models_dir=tmp_path, progress=False)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert len(names) == 3 * 2 * 3  # folds x views x metrics, Whole rows only
+    model = load_checkpoint(tmp_path / "whole-random-ugv-m_omega-fold2.pt")
+    assert model.scaler.metrics == ("m_omega",) and model.model.outputs == 1
+
+
+def test_terrain_mean_predictor_recomputed_by_hand(run, campaign) -> None:
+    result, _ = run
+    labels = campaign.labels.set_index("poi_id")
+    terrain = campaign.pois.set_index("poi_id")["terrain"]
+    rows = result.predictions[(result.predictions["experiment"] == "whole")
+                              & (result.predictions["split"] == "random")
+                              & (result.predictions["metric"] == "m_z")
+                              & (result.predictions["view"] == "uav")]
+    members = set(rows["poi_id"])
+    for fold, held in rows.groupby("fold"):
+        training = sorted(members - set(held["poi_id"]))
+        raw = labels.loc[training, "m_z"]
+        scaled = (raw - raw.min()) / (raw.max() - raw.min())
+        means = scaled.groupby(terrain.loc[training].to_numpy()).mean()
+        np.testing.assert_allclose(held["terrain_mean"], means.loc[held["terrain"]].to_numpy())
+        assert held["terrain_mean"].nunique() == 2  # one value per terrain, not the pooled mean
