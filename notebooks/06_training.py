@@ -26,8 +26,8 @@
 #   exactly the same held-out POIs.
 # * **Each row of Table I is its own experiment**: a terrain row is trained, min-max normalised
 #   and scored within that terrain; *Whole* is the experiment on all data. The paper's Whole row
-#   is below *every* terrain row for $M_z$ and $M_\omega$ on UGV, which a single pooled model
-#   cannot produce (shown below).
+#   is below *every* terrain row for $M_z$ on UGV (0.0728 against 0.0819–0.1389), which a single
+#   pooled model cannot produce (shown below).
 # * **"5-fold" with "90 % / 10 %"**: five held-out folds; in each, 10 % of the training POIs are
 #   held back for checkpoint selection (the epoch with the lowest validation loss is kept). Label
 #   statistics come from the fold's training POIs only and are saved with each model.
@@ -119,14 +119,19 @@ if config.networks == "joint":
 if config.spatial_rows == "whole" and "spatial" in config.splits:
     settings.append("the spatial split on the Whole row only")
 if config.subset_init == "whole":
-    settings.append(f"terrain rows fine-tuned for {config.subset_epochs} epoch(s) from their "
-                    "fold's Whole model (never trained on their held-out POIs)")
+    settings.append(f"terrain rows fine-tuned for {config.subset_epochs} "
+                    f"epoch{'s' * (config.subset_epochs != 1)} from their fold's Whole model "
+                    "(never trained on their held-out POIs)")
+elif config.subset_epochs != config.epochs:
+    settings.append(f"terrain rows trained for {config.subset_epochs} "
+                    f"epoch{'s' * (config.subset_epochs != 1)}")
 size_px = int(data.arrays["uav"].shape[1]) if config.size_px is None else config.size_px
 caption = (f"Prediction RMSE (normalised labels) from ground (UGV, within "
            f"{config.ugv_max_distance_m:g} m) and aerial (UAV) patches, {config.folds}-fold "
            f"cross-validation on {cells['pois'].max()} paired POIs of the simulated campaign; "
            f"mean ± std over folds; const.: training-mean predictor. Settings: {size_px} px "
-           f"patches, {config.epochs} epochs (Whole), batch {config.batch_size}, lr "
+           f"patches, {config.epochs} epoch{'s' * (config.epochs != 1)} (Whole), batch "
+           f"{config.batch_size}, lr "
            f"{config.lr:g} ({config.schedule}), {config.precision}"
            + (f"; {'; '.join(settings)}" if settings else "") + ".")
 written = write_table1(cells, caption, paths.project_path("tables"))
@@ -183,9 +188,12 @@ display(claims.style.format({c: "{:.2%}" for c in ("paper_stated", "paper_table"
 # ### Why the rows must be separate experiments
 # For one model and one normalisation, the pooled MSE is the share-weighted mean of the terrain
 # MSEs, so the pooled RMSE lies between the smallest and largest terrain RMSE. The paper's Whole
-# row breaks that bound for UGV $M_z$ and $M_\omega$. Below: the paper's Whole against its row
-# minimum, then our Whole models scored within each terrain (in the Whole normalisation), whose
-# pooled RMSE recomputed from the terrain shares matches the direct one.
+# row breaks that bound for UGV $M_z$ only: for UGV $M_\omega$ its 0.0592 lies above Mossy's
+# 0.0490, so the claim (in `SUMMARY.md` and the issue) that it also holds for $M_\omega$ is not
+# borne out by the table. One violation suffices: the rows cannot all come from one pooled model
+# under one normalisation. Below: the paper's Whole against its row extremes, then our Whole
+# models scored within each terrain (in the Whole normalisation), whose pooled RMSE recomputed
+# from the terrain shares matches the direct one and lies between the terrain RMSEs.
 
 # %%
 paper_wide = paper.pivot_table(index=["metric", "view"], columns="experiment", values="rmse")

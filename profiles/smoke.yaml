@@ -13,15 +13,24 @@ sim:
   campus:
     size_m: [30.0, 20.0]
     resolution_m: 0.06
+  drone:                        # at scale 16 the 0.35 m marker needs a lower, faster drone to be
+    fps: 1.0                    # tracked; without it no drone patch exists and `train` cannot run
+    altitude_m: 6.0
+sync:
+  marker:
+    upsample: 4
 patches:
   patch:
     size_px: 16
 train:
   crossval:
-    block_m: 2.5
+    folds: 3                    # ~70 paired POIs on 10 m of track per site
+    validation_fraction: 0.2
+    block_m: 5.0
     epochs: 1
     batch_size: 16
+    precision: fp32             # bf16 needs >= 64 px (uavterrain.crossval.BF16_MIN_SIZE_PX)
     save_models: none
   bootstrap:
-    block_m: 2.5
+    block_m: 5.0
     n_boot: 200

@@ -61,8 +61,8 @@ def make_campaign(px: int = 16, seed: int = 0) -> CrossValData:
 PARAMS = {"seed": 3, "folds": 3, "validation_fraction": 0.2, "ugv_max_distance_m": 5.0,
           "block_m": 2.5, "splits": ["random", "spatial"], "spatial_rows": "whole",
           "networks": "joint", "subset_init": "whole", "epochs": 1, "subset_epochs": 1,
-          "batch_size": 16, "lr": 1e-3, "schedule": "onecycle", "precision": "fp32", "augment": True,
-          "size_px": None, "weights_path": None, "save_models": "all"}
+          "batch_size": 16, "lr": 1e-3, "schedule": "onecycle", "precision": "fp32",
+          "augment": True, "size_px": None, "weights_path": None, "save_models": "all"}
 
 
 def config(**changes) -> CrossValConfig:
@@ -230,3 +230,8 @@ def test_terrain_mean_predictor_recomputed_by_hand(run, campaign) -> None:
         means = scaled.groupby(terrain.loc[training].to_numpy()).mean()
         np.testing.assert_allclose(held["terrain_mean"], means.loc[held["terrain"]].to_numpy())
         assert held["terrain_mean"].nunique() == 2  # one value per terrain, not the pooled mean
+
+
+def test_bf16_refused_for_small_patches(campaign) -> None:
+    with pytest.raises(CrossValError, match="bf16 needs patches of at least 64 px, got 16"):
+        run_crossval(campaign, config(precision="bf16"), CPU, progress=False)

@@ -18,6 +18,7 @@ from uavterrain.data import (
     prepare_patch,
     random_folds,
     spatial_folds,
+    spatial_validation_split,
     training_ids,
     validation_split,
 )
@@ -243,3 +244,27 @@ def test_spatial_folds_by_group_keep_distinct_sites_apart() -> None:
 def test_spatial_folds_reject_tiny_blocks() -> None:
     with pytest.raises(DataError, match="block_m"):
         spatial_folds(criss_cross_pois(), 5, block_m=1.0, rng=np.random.default_rng(0))
+
+
+def test_spatial_validation_share_is_whole_blocks_away_from_training() -> None:
+    rng = np.random.default_rng(11)
+    # two sites with the same local coordinates: POIs every 0.3 m on parallel lines
+    pois = pd.DataFrame([{"poi_id": f"{site}-{line}-{i:03d}", "session": site,
+                          "x": 0.3 * i, "y": 3.0 * line}
+                         for site in ("a", "b") for line in range(6) for i in range(100)])
+    train_ids = pois["poi_id"].tolist()[::2] + pois["poi_id"].tolist()[1::2]
+    train, val = spatial_validation_split(pois, train_ids, 0.1, 6.0, rng, group_column="session")
+    assert set(train).isdisjoint(val) and set(train) | set(val) <= set(train_ids)
+    assert 0.1 <= len(val) / len(pois) < 0.2  # whole 6 m blocks: at least the share, not much more
+    xy = pois.set_index("poi_id")[["x", "y"]]
+    site = pois.set_index("poi_id")["session"]
+    for s in ("a", "b"):
+        v = xy.loc[[p for p in val if site[p] == s]].to_numpy()
+        t = xy.loc[[p for p in train if site[p] == s]].to_numpy()
+        if len(v) and len(t):
+            assert np.linalg.norm(v[:, None] - t[None], axis=-1).min() >= overlap_distance_m()
+    again = spatial_validation_split(pois, train_ids, 0.1, 6.0, np.random.default_rng(11),
+                                     group_column="session")
+    assert again == (train, val)
+    with pytest.raises(DataError, match="one 100.0 m block"):
+        spatial_validation_split(pois, train_ids[:10], 0.1, 100.0, rng, group_column="session")

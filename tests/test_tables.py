@@ -76,3 +76,13 @@ def test_one_view_only_is_refused() -> None:
     summary = paper_summary()
     with pytest.raises(TableError, match="both views"):
         table1_cells(summary[summary["view"] == "uav"])
+
+
+def test_papers_whole_row_below_every_terrain_row_only_for_ugv_m_z() -> None:
+    """The arithmetic that makes each row its own experiment: a pooled RMSE cannot fall below
+    all its subsets', yet the paper's Whole does for UGV M_z (not for UGV M_ω: Mossy is lower)."""
+    wide = table1().pivot_table(index=["metric", "view"], columns="experiment", values="rmse")
+    terrains = [c for c in wide.columns if c != "whole"]
+    below = wide["whole"] < wide[terrains].min(axis=1)
+    assert below[below].index.tolist() == [("m_z", "ugv")]
+    assert wide.loc[("m_omega", "ugv"), "mossy"] == 0.0490 < wide.loc[("m_omega", "ugv"), "whole"]

@@ -14,6 +14,7 @@ from uavterrain.model import TerrainPredictor
 from uavterrain.training import (
     TrainingError,
     load_checkpoint,
+    make_loader,
     predict,
     run_epoch,
     save_checkpoint,
@@ -152,3 +153,10 @@ def test_unknown_precision_and_schedule_refused() -> None:
     with pytest.raises(TrainingError, match="schedule"):
         train_model(TerrainPredictor(), train_ds, val_ds, 1, 4, 1e-3, 0, CPU, progress=False,
                     schedule="step")
+
+
+def test_a_lone_last_training_sample_is_left_out() -> None:
+    data = torch.utils.data.TensorDataset(torch.arange(9.0))
+    assert [len(b[0]) for b in make_loader(data, 4, shuffle=True, seed=0)] == [4, 4]
+    assert [len(b[0]) for b in make_loader(data, 4, shuffle=False, seed=0)] == [4, 4, 1]
+    assert [len(b[0]) for b in make_loader(data, 3, shuffle=True, seed=0)] == [3, 3, 3]

@@ -1,10 +1,10 @@
-"""The cross-validation protocol behind Table I (paper Sec. III-D, IV-A), as this companion reads it.
+"""The cross-validation protocol behind Table I (paper Sec. III-D, IV-A), as read here.
 
 - **Pairs.** Only POIs seen from both views are used (a UAV view, and a UGV view within
   ``ugv_max_distance_m`` of the camera), so every held-out POI is scored from both views.
 - **Rows are experiments.** ``whole`` trains, normalises and scores on all paired POIs; each
   terrain row does the same within that terrain only (the paper's Whole row lies below every
-  terrain row for M_z and M_ω on UGV, which one pooled model cannot produce).
+  terrain row for M_z on UGV, which one pooled model cannot produce).
 - **Folds.** ``k`` folds are drawn once over all paired POIs per split mode; a terrain row's fold
   ``i`` is the Whole fold ``i`` restricted to that terrain, so the rows share their partition
   (and a terrain model may start from the Whole model of its fold without ever having seen its
@@ -45,6 +45,9 @@ VIEWS = ("ugv", "uav")
 #: ``constant`` (their mean label) and ``terrain_mean`` (the mean label of the POI's terrain)
 PREDICTION_COLUMNS = ("experiment", "split", "fold", "view", "metric", "poi_id", "terrain",
                       "label", "prediction", "constant", "terrain_mean")
+#: below this patch size ResNet18 ends in 1 x 1 feature maps, whose batch-norm statistics in bf16
+#: turned NaN in 2–3 of 30 short trainings (none of 30 at 64 px)
+BF16_MIN_SIZE_PX = 64
 #: the session column groups POIs into separate planes (each site has its own ENU origin)
 GROUP_COLUMN = "session"
 
@@ -200,6 +203,11 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
     terrains = sorted(pois["terrain"].unique())
     plan = plan_experiments(config, terrains)
     size_px = _size_px(config, data.arrays)
+    if config.precision == "bf16" and size_px < BF16_MIN_SIZE_PX:
+        raise CrossValError(f"train.crossval.precision bf16 needs patches of at least "
+                            f"{BF16_MIN_SIZE_PX} px, got {size_px}: below, ResNet18's last "
+                            "feature maps are 1 x 1 and their bf16 batch-norm statistics turn "
+                            "NaN now and then; use fp32")
     whole_folds = {split: make_folds(pois, split, config) for split in config.splits}
     whole_states: dict[tuple[str, str, int, tuple[str, ...]], dict[str, torch.Tensor]] = {}
     rows: list[pd.DataFrame] = []

@@ -230,7 +230,8 @@ def spatial_folds(pois: pd.DataFrame, k: int, block_m: float, rng: np.random.Gen
     e.g. a site: places that are physically apart; ``None`` treats all POIs as one plane, which is
     never leaky but drops more). Cells are shuffled by ``rng`` and each goes to the fold holding
     the fewest POIs of its group so far (ties: the fewest overall), so every group — a site, a
-    terrain — is spread over the folds and a fold restricted to one terrain is rarely empty. Then every pair of POIs in different folds whose centres are within
+    terrain — is spread over the folds and a fold restricted to one terrain is rarely empty.
+    Then every pair of POIs in different folds whose centres are within
     :func:`overlap_distance_m` (``size_m``·√2) is resolved by dropping the POI whose cell came
     later in the shuffle (a random order of cells, so the losses spread over all folds instead of
     piling onto one); dropped POIs are in no fold (neither trained nor scored). Every such pair
@@ -305,13 +306,44 @@ def spatial_validation_split(pois: pd.DataFrame, train_ids: Sequence[str], fract
                              size_m: float = PATCH_SIZE_M,
                              group_column: str | None = None) -> tuple[list[str], list[str]]:
     """``(train, validation)`` for the spatial split mode: the validation share is made of whole
-    blocks too (one of ``round(1 / fraction)`` spatial folds of the training POIs), so the
-    checkpoint is chosen on ground the model has not seen, as it will be scored. POIs that
-    overlap the validation blocks are dropped from both parts."""
-    if not 0.0 < fraction < 0.5:
-        raise DataError(f"fraction must lie in (0, 0.5), got {fraction!r}")
-    subset = pois[pois["poi_id"].isin(set(train_ids))]
-    if len(subset) != len(set(train_ids)):
+    blocks too, so the checkpoint is chosen on ground the model has not seen, as it will be
+    scored.
+
+    The ``block_m`` cells of the training POIs (per ``group_column`` value) are drawn in random
+    order until they hold ``fraction`` of the POIs (at least one cell, never all); training POIs
+    whose patches could overlap a validation patch (centres closer than
+    :func:`overlap_distance_m`) are dropped from the training part.
+    """
+    if not 0.0 < fraction < 1.0:
+        raise DataError(f"fraction must lie in (0, 1), got {fraction!r}")
+    wanted = set(train_ids)
+    subset = pois[pois["poi_id"].isin(wanted)]
+    if len(subset) != len(wanted):
         raise DataError("some training POIs are missing from the POI table")
-    parts = spatial_folds(subset, round(1.0 / fraction), block_m, rng, size_m, group_column)
-    return sorted(p for part in parts[1:] for p in part), parts[0]
+    xy = subset[["x", "y"]].to_numpy(np.float64)
+    cell = np.floor(xy / block_m).astype(np.int64)
+    group = (subset[group_column].astype(str).to_numpy() if group_column
+             else np.zeros(len(subset), dtype=str))
+    codes, uniques = pd.factorize(pd.MultiIndex.from_arrays([group, cell[:, 0], cell[:, 1]]))
+    if len(uniques) < 2:
+        raise DataError(f"the {len(subset)} training POIs lie in one {block_m} m block: no "
+                        "spatial validation share is possible")
+    counts = np.bincount(codes, minlength=len(uniques))
+    chosen: list[int] = []
+    for c in rng.permutation(len(uniques))[:-1]:  # never every block
+        if counts[chosen].sum() >= fraction * len(subset):
+            break
+        chosen.append(int(c))
+    is_val = np.isin(codes, chosen)
+    keep = ~is_val
+    for gname in np.unique(group[is_val]):
+        members = group == gname
+        tree = cKDTree(xy[members & is_val])
+        distance, _ = tree.query(xy[members], distance_upper_bound=overlap_distance_m(size_m))
+        near = np.isfinite(distance)
+        keep[np.flatnonzero(members)[near]] = False
+    ids = subset["poi_id"].to_numpy()
+    train = sorted(ids[keep].tolist())
+    if not train:
+        raise DataError("the spatial validation share leaves no training POI")
+    return train, sorted(ids[is_val].tolist())

@@ -137,7 +137,7 @@ def paired_errors(predictions: pd.DataFrame, experiment: str, split: str,
 
 def block_bootstrap_improvement(errors: pd.DataFrame, blocks: pd.Series, n_boot: int,
                                 rng: np.random.Generator, level: float = 0.95) -> dict[str, float]:
-    """Paired block bootstrap of ``(RMSE_UGV − RMSE_UAV) / RMSE_UGV`` over POIs pooled across folds.
+    """Paired block bootstrap of ``(RMSE_UGV − RMSE_UAV) / RMSE_UGV``, POIs pooled over folds.
 
     ``errors``: squared errors per POI (:func:`paired_errors`); ``blocks``: block label per POI
     (:func:`spatial_blocks`). Whole blocks are resampled with replacement, both views together,

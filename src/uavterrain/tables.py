@@ -1,4 +1,4 @@
-"""Table I as the paper prints it, from the fold summary of :func:`uavterrain.scoring.summarise_folds`:
+"""Table I as the paper prints it, from :func:`uavterrain.scoring.summarise_folds`:
 CSV (tidy, one row per cell), Markdown and LaTeX (booktabs).
 
 Per metric three columns: UGV, UAV (mean ± std over folds) and the constant predictor's RMSE

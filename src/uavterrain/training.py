@@ -85,9 +85,12 @@ def onecycle_factor(step: int, total_steps: int, warmup: float = 0.25) -> float:
 
 
 def make_loader(dataset: Dataset, batch_size: int, shuffle: bool, seed: int) -> DataLoader:
+    """Batches in the main process; when shuffling (training), a lone last sample is left out
+    of the epoch: batch norm cannot normalise a batch of one (a different one each epoch)."""
     generator = torch.Generator().manual_seed(seed)
+    lone_last = shuffle and len(dataset) > 1 and len(dataset) % batch_size == 1
     return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, num_workers=0,
-                      generator=generator, drop_last=False)
+                      generator=generator, drop_last=lone_last)
 
 
 def run_epoch(model: nn.Module, loader: DataLoader, device: torch.device,
@@ -100,7 +103,7 @@ def run_epoch(model: nn.Module, loader: DataLoader, device: torch.device,
     total, count = 0.0, 0
     loss_fn = nn.MSELoss()
     with torch.set_grad_enabled(training):
-        for images, targets in loader:  # (B, 3, S, S), (B, M)
+        for batch, (images, targets) in enumerate(loader):  # (B, 3, S, S), (B, M)
             images, targets = to_device(images, device, precision), targets.to(device)
             with autocast(device, precision):
                 outputs = model(images)
@@ -111,7 +114,12 @@ def run_epoch(model: nn.Module, loader: DataLoader, device: torch.device,
                 optimizer.step()
                 if scheduler is not None:
                     scheduler.step()
-            total += float(loss.detach()) * len(images)
+            value = float(loss.detach())
+            if training and not math.isfinite(value):
+                raise TrainingError(f"the training loss is {value} at batch {batch}"
+                                    f" ({len(images)} samples, precision {precision}); the "
+                                    "weights are no longer usable")
+            total += value * len(images)
             count += len(images)
     if count == 0:
         raise TrainingError("an epoch saw no samples")
