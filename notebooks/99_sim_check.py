@@ -63,6 +63,15 @@ pd.DataFrame(rows)
 pd.DataFrame(found.get("oracle_floor", []))
 
 # %% [markdown]
+# The same regression restricted to what a camera could see: relief of the rendered surface
+# (not the hidden relief under it), materials, vegetation and objects, but no rolling
+# resistance, tyre damping or hidden relief. Its RMSE is the floor an image model can approach;
+# the gap to the full oracle is what the simulated world hides from every camera.
+
+# %%
+pd.DataFrame(found.get("oracle_floor_visible", []))
+
+# %% [markdown]
 # The trained predictor (`06_training`, Whole row, both views and split modes) beside that floor
 # and its own constant predictor; `gap_closed_*` is the share of the constant-to-oracle gap each
 # view's images closed (1: the floor reached, 0: no better than the mean).

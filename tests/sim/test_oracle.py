@@ -95,6 +95,25 @@ def test_features_of_a_known_patch() -> None:
     np.testing.assert_allclose(f["crr_mean"], 0.03, rtol=1e-6)
 
 
+def test_visible_features_ignore_what_no_camera_sees() -> None:
+    """Hidden relief (rocks under moss) changes what the wheels ride on, not what is rendered:
+    the visible-only features must not move with it, the full oracle's must."""
+    rng = np.random.default_rng(4)
+    world = flat_world(10.0, 0.02, crr=0.03)
+    pois = pd.DataFrame({"poi_id": ["a"], "x": [0.0], "y": [0.0], "heading": [0.3]})
+    smooth_visible = extract_patch_features(world, pois, visible_only=True)
+    smooth_full = extract_patch_features(world, pois)
+    world.hidden_relief_m[:] = rng.normal(0.0, 0.03, world.hidden_relief_m.shape)
+    bumpy_visible = extract_patch_features(world, pois, visible_only=True)
+    bumpy_full = extract_patch_features(world, pois)
+    pd.testing.assert_frame_equal(bumpy_visible, smooth_visible)
+    assert bumpy_full["track_rms_m"].iloc[0] > 0.01 > smooth_full["track_rms_m"].iloc[0]
+    # bilinear sampling between cells of independent noise lowers its rms below 0.03 m
+    assert 0.01 < bumpy_full["hidden_rms_m"].iloc[0] < 0.03
+    hidden = {"crr_mean", "damping_mean", "hidden_rms_m", "crr_tracks"}
+    assert hidden <= set(smooth_full.columns) and not hidden & set(smooth_visible.columns)
+
+
 def test_ridge_recovers_a_linear_law_and_folds_are_contiguous_blocks() -> None:
     rng = np.random.default_rng(0)
     x = rng.normal(size=(400, 3)) * [1.0, 10.0, 0.1]

@@ -159,20 +159,28 @@ def findings(root: Path) -> dict[str, Any]:
         pois = pd.read_parquet(root / "data" / "pois.parquet")
         labels = pd.read_parquet(root / "data" / "labels.parquet")
         pois = pois[pois.poi_id.isin(labels.poi_id)]
-        floor = compute_oracle_floor(read_patch_features(root / "data" / "sim_truth", pois), labels, pois)
+        truth = root / "data" / "sim_truth"
+        floor = compute_oracle_floor(read_patch_features(truth, pois), labels, pois)
         out["oracle_floor"] = floor.round(4).to_dict(orient="records")
+        # the same regression on what a camera could see: the floor an image model could reach
+        visible = compute_oracle_floor(read_patch_features(truth, pois, visible_only=True),
+                                       labels, pois)
+        out["oracle_floor_visible"] = visible.round(4).to_dict(orient="records")
         cv = root / "results" / "cv" / "metrics.json"
         if cv.is_file():
             out["learned_vs_oracle"] = learned_against_oracle(
-                json.loads(cv.read_text(encoding="utf-8")), floor)
+                json.loads(cv.read_text(encoding="utf-8")), floor, visible)
     return out
 
 
-def learned_against_oracle(cv_metrics: dict[str, Any], floor: pd.DataFrame) -> list[dict[str, Any]]:
-    """The trained predictor's Whole-row RMSE (both views, each split) beside the oracle floor and
-    the constant predictor: how much of the learnable signal the images delivered."""
+def learned_against_oracle(cv_metrics: dict[str, Any], floor: pd.DataFrame,
+                           visible: pd.DataFrame | None = None) -> list[dict[str, Any]]:
+    """The trained predictor's Whole-row RMSE (both views, each split) beside the oracle floor
+    (and, when given, the camera-visible oracle's) and the constant predictor: how much of the
+    learnable signal the images delivered."""
     rows = []
     oracle = floor.set_index(["experiment", "metric"])
+    seen = None if visible is None else visible.set_index(["experiment", "metric"])
     for split, experiments in cv_metrics.get("rmse", {}).items():
         whole = experiments.get("whole", {})
         for metric in ("m_z", "m_omega", "m_p"):
@@ -183,6 +191,8 @@ def learned_against_oracle(cv_metrics: dict[str, Any], floor: pd.DataFrame) -> l
             constant = whole["uav"][metric]["constant"]
             row = {"split": split, "metric": metric, "rmse_oracle": float(o["rmse_oracle"]),
                    "rmse_constant": float(constant)}
+            if seen is not None and ("whole", metric) in seen.index:
+                row["rmse_oracle_visible"] = float(seen.loc[("whole", metric), "rmse_oracle"])
             for view in ("ugv", "uav"):
                 learned = whole[view][metric]["rmse"]
                 row[f"rmse_{view}"] = float(learned)

@@ -71,13 +71,18 @@ def _detrended_rms(z: np.ndarray, design: np.ndarray) -> tuple[np.ndarray, np.nd
 
 def extract_patch_features(world: World, pois: pd.DataFrame, patch_m: float = 1.5,
                            step_m: float = 0.05, track_m: float = 1.08,
-                           strip_m: float | None = None) -> pd.DataFrame:
+                           strip_m: float | None = None, visible_only: bool = False
+                           ) -> pd.DataFrame:
     """Engineered true-world features of each POI's patch: ``poi_id`` + one column per feature.
 
     ``pois``: poi_id, x, y (m, the world's ENU frame), heading (rad, ENU); ``track_m`` is the
     distance between the left and right wheels (Warthog 1.08 m). The wheel-track features cover
     ``strip_m`` along the heading (default ``patch_m``: only what the patch shows; the wheels
     actually sweep robot length + wheelbase = 2.44 m during a label's window).
+
+    ``visible_only``: what a camera could see, no more: relief from the rendered surface
+    ``height_m`` (not the wheel surface with the hidden relief), and no rolling resistance, tyre
+    damping or hidden-relief columns (they carry the hidden moisture, compaction and rocks).
     """
     missing = [c for c in ("poi_id", "x", "y", "heading") if c not in pois.columns]
     if missing:
@@ -89,21 +94,27 @@ def extract_patch_features(world: World, pois: pd.DataFrame, patch_m: float = 1.
     material = world.sample("material", x, y, order=0).astype(np.int64)
     for m in MATERIALS:
         out[f"frac_{m.name}"] = (material == m.index).mean(axis=1)
-    out["crr_mean"] = world.sample("crr", x, y).mean(axis=1)
-    out["damping_mean"] = world.sample("damping_scale", x, y).mean(axis=1)
-    surface = world.wheel_surface_at(x, y)
+    def surface_at(px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        return world.sample("height_m", px, py) if visible_only else world.wheel_surface_at(px, py)
+
+    if not visible_only:
+        out["crr_mean"] = world.sample("crr", x, y).mean(axis=1)
+        out["damping_mean"] = world.sample("damping_scale", x, y).mean(axis=1)
+    surface = surface_at(x, y)
     coef, rms = _detrended_rms(surface, np.column_stack([np.ones_like(uu), uu, vv]))
     out["slope_along"], out["slope_across"] = coef[:, 1], np.abs(coef[:, 2])
     out["rough_rms_m"], out["log_rough_rms"] = rms, np.log(rms + 1e-4)
     out["rough_range_m"] = surface.max(axis=1) - surface.min(axis=1)
-    out["hidden_rms_m"] = np.sqrt(np.mean(world.sample("hidden_relief_m", x, y) ** 2, axis=1))
+    if not visible_only:
+        out["hidden_rms_m"] = np.sqrt(np.mean(world.sample("hidden_relief_m", x, y) ** 2,
+                                              axis=1))
     strip = axis if strip_m is None else np.arange(-strip_m / 2, strip_m / 2 + 1e-9, step_m)
     line = np.column_stack([np.ones_like(strip), strip])
     track_rms, curv_rms, envelope_rms, crr_tracks = [], [], [], []
     contact = max(1, round(WHEEL_CONTACT_M / step_m))
     for side in (-track_m / 2, track_m / 2):
         tx, ty = _patch_grid(pois, strip, np.full_like(strip, side))
-        profile = world.wheel_surface_at(tx, ty)
+        profile = surface_at(tx, ty)
         track_rms.append(_detrended_rms(profile, line)[1])
         curv_rms.append(_curvature_rms(profile, step_m))
         # a 0.6 m wheel bridges what is shorter than its contact: the body feels the smoothed track
@@ -115,7 +126,8 @@ def extract_patch_features(world: World, pois: pd.DataFrame, patch_m: float = 1.
     out["log_track_rms"] = np.log(out["track_rms_m"] + 1e-4)
     out["log_track_curv"] = np.log(out["track_curv_per_m"] + 1e-3)
     out["log_envelope_curv"] = np.log(out["envelope_curv_per_m"] + 1e-3)
-    out["crr_tracks"] = np.mean(crr_tracks, 0)
+    if not visible_only:
+        out["crr_tracks"] = np.mean(crr_tracks, 0)
     canopy = world.sample("canopy_height_m", x, y)
     out["veg_fraction"] = (canopy > 0.05).mean(axis=1)
     out["canopy_height_m"] = canopy.mean(axis=1)
@@ -145,9 +157,11 @@ def _object_features(objects: pd.DataFrame, pois: pd.DataFrame,
     return {**counts, "object_max_height_m": tallest}
 
 
-def read_patch_features(truth_dir: Path | str, pois: pd.DataFrame) -> pd.DataFrame:
+def read_patch_features(truth_dir: Path | str, pois: pd.DataFrame,
+                        visible_only: bool = False) -> pd.DataFrame:
     """:func:`extract_patch_features` of every session of ``pois`` from its sim-truth world."""
-    parts = [extract_patch_features(read_world(truth_dir, session), group)
+    parts = [extract_patch_features(read_world(truth_dir, session), group,
+                                    visible_only=visible_only)
              for session, group in pois.groupby("session", sort=False)]
     return pd.concat(parts, ignore_index=True)
 
