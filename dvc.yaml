@@ -214,6 +214,8 @@ stages:
       - results/cv/metrics.json
       - src/uavterrain/sim/check.py
       - src/uavterrain/sim/check_patches.py
+      - src/uavterrain/sim/check_images.py
+      - src/uavterrain/probe.py
       - src/uavterrain/sim/oracle.py
       - src/uavterrain/sim/truth.py
       - src/uavterrain/params.py

@@ -228,8 +228,9 @@ display(whole.pivot_table(index=["metric", "view"], columns="split",
 # %% [markdown]
 # ## The network or the images? A linear probe
 # A ridge regression on twelve plain statistics of each patch (colour means and spreads, gradient
-# and Laplacian energy, brightness percentiles; averaged over the POI's views), with and without
-# the terrain as one-hot columns, and on the terrain alone, on the Whole row's folds. Ratios to
+# and Laplacian energy, brightness percentiles; averaged over up to three of the POI's views),
+# with and without the terrain as one-hot columns, and on the terrain alone, on the Whole row's
+# folds. Ratios to
 # the constant predictor (below 1: better than the mean). If the probe beats the network, the
 # network is under-trained; if nothing beats the terrain alone on held-out ground, the patches
 # carry little information about that label that transfers to new ground.
@@ -244,7 +245,8 @@ for view in ("ugv", "uav"):
     rows = data.index[data.index["view"] == view]
     if view == "ugv":
         rows = rows[rows["distance_m"] <= config.ugv_max_distance_m]
-    stats = pd.DataFrame(patch_statistics(np.asarray(data.arrays[view][rows["row"].to_numpy()])),
+    rows = rows.sort_values("row").groupby("poi_id").head(3)  # the views of a POI differ little
+    stats = pd.DataFrame(patch_statistics(data.arrays[view][rows["row"].to_numpy()]),
                          index=rows["poi_id"].to_numpy()).groupby(level=0).mean()
     for split, split_rows in whole_rows.groupby("split"):
         ids = split_rows["poi_id"].to_numpy()

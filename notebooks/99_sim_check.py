@@ -72,6 +72,15 @@ pd.DataFrame(found.get("oracle_floor", []))
 pd.DataFrame(found.get("oracle_floor_visible", []))
 
 # %% [markdown]
+# Does the relief reach the pixels? Per view (UGV by distance from the camera) and terrain: the
+# out-of-fold share of the variance of the visible track curvature (the true-world feature that
+# tracks $M_z$ best, `corr_relief_m_z`) that plain statistics of the rendered patches explain
+# (`uavterrain.sim.check_images`). Near zero: the images barely show what the wheels feel.
+
+# %%
+pd.DataFrame(found.get("relief_visibility", []))
+
+# %% [markdown]
 # The trained predictor (`06_training`, Whole row, both views and split modes) beside that floor
 # and its own constant predictor; `gap_closed_*` is the share of the constant-to-oracle gap each
 # view's images closed (1: the floor reached, 0: no better than the mean).

@@ -13,13 +13,13 @@ def test_statistics_of_flat_and_ramp_patches() -> None:
     ramp = np.zeros((1, 8, 8, 3), dtype=np.uint8)
     ramp[0] = (np.arange(8) * 10)[None, :, None]               # +10/255 per column
     stats = dict(zip(FEATURES, patch_statistics(np.concatenate([flat, ramp])).T))
-    assert stats["r_mean"][0] == pytest.approx(0.2)
-    assert stats["r_std"][0] == pytest.approx(0.0, abs=1e-12)
-    assert stats["grad_mean"][0] == 0.0 and stats["laplace_mean"][0] == 0.0
+    assert stats["r_mean"][0] == pytest.approx(0.2, rel=1e-6)
+    assert stats["r_std"][0] == pytest.approx(0.0, abs=1e-6)
+    assert stats["grad_mean"][0] == 0.0 and stats["laplace_mean"][0] == pytest.approx(0.0, abs=1e-6)
     # a linear ramp: constant gradient 10/255 per pixel, zero curvature
     assert stats["grad_mean"][1] == pytest.approx(10 / 255)
-    assert stats["grad_std"][1] == pytest.approx(0.0, abs=1e-12)
-    assert stats["laplace_mean"][1] == pytest.approx(0.0, abs=1e-12)
+    assert stats["grad_std"][1] == pytest.approx(0.0, abs=1e-6)
+    assert stats["laplace_mean"][1] == pytest.approx(0.0, abs=1e-6)
     assert stats["p50"][1] == pytest.approx(np.median(np.arange(8) * 10) / 255)
 
 

@@ -24,12 +24,20 @@ class ProbeError(ValueError):
     """The probe's inputs do not line up."""
 
 
-def patch_statistics(patches: np.ndarray) -> np.ndarray:
+def patch_statistics(patches: np.ndarray, chunk: int = 512) -> np.ndarray:
     """``(N, P, P, 3)`` uint8 patches -> ``(N, 12)`` float64 statistics (:data:`FEATURES`), on
-    intensities in [0, 1]; gradients and the Laplacian of the grey image, per pixel."""
+    intensities in [0, 1]; gradients and the Laplacian of the grey image, per pixel. Works
+    through ``chunk`` patches at a time (a memory map is read piecewise, never whole)."""
     if patches.ndim != 4 or patches.shape[-1] != 3:
         raise ProbeError(f"patches must be (N, P, P, 3), got {patches.shape}")
-    rgb = np.asarray(patches, dtype=np.float64) / 255.0
+    if len(patches) > chunk:
+        return np.concatenate([_statistics(np.asarray(patches[i:i + chunk]))
+                               for i in range(0, len(patches), chunk)])
+    return _statistics(np.asarray(patches))
+
+
+def _statistics(patches: np.ndarray) -> np.ndarray:
+    rgb = patches.astype(np.float32) / np.float32(255.0)  # float32: twice as fast, ample here
     grey = rgb.mean(axis=-1)
     gx, gy = np.diff(grey, axis=2)[:, :-1, :], np.diff(grey, axis=1)[:, :, :-1]
     gradient = np.hypot(gx, gy)
@@ -40,7 +48,7 @@ def patch_statistics(patches: np.ndarray) -> np.ndarray:
     percentiles = np.percentile(grey.reshape(len(grey), -1), [10, 50, 90], axis=1).T
     return np.column_stack([rgb.mean(axis=(1, 2)), rgb.std(axis=(1, 2)),
                             gradient.mean(axis=(1, 2)), gradient.std(axis=(1, 2)),
-                            laplace.mean(axis=(1, 2)), percentiles])
+                            laplace.mean(axis=(1, 2)), percentiles]).astype(np.float64)
 
 
 def ridge_rmse(features: np.ndarray, labels: np.ndarray, folds: Sequence[np.ndarray],

@@ -149,6 +149,7 @@ def run_checks(root: Path, tolerances: dict[str, float]) -> dict[str, Any]:
 
 def findings(root: Path) -> dict[str, Any]:
     """Numbers reported against truth without a tolerance: patch geometry and the oracle floor."""
+    from uavterrain.sim.check_images import relief_visibility
     from uavterrain.sim.check_patches import patch_geometry_report
     from uavterrain.sim.oracle import compute_oracle_floor, read_patch_features
 
@@ -163,9 +164,11 @@ def findings(root: Path) -> dict[str, Any]:
         floor = compute_oracle_floor(read_patch_features(truth, pois), labels, pois)
         out["oracle_floor"] = floor.round(4).to_dict(orient="records")
         # the same regression on what a camera could see: the floor an image model could reach
-        visible = compute_oracle_floor(read_patch_features(truth, pois, visible_only=True),
-                                       labels, pois)
+        visible_features = read_patch_features(truth, pois, visible_only=True)
+        visible = compute_oracle_floor(visible_features, labels, pois)
         out["oracle_floor_visible"] = visible.round(4).to_dict(orient="records")
+        out["relief_visibility"] = relief_visibility(root / "data" / "patches", pois,
+                                                     visible_features, labels)
         cv = root / "results" / "cv" / "metrics.json"
         if cv.is_file():
             out["learned_vs_oracle"] = learned_against_oracle(

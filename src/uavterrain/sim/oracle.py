@@ -216,7 +216,7 @@ def _select_alpha(x: np.ndarray, y: np.ndarray, fold: np.ndarray,
     return alphas[int(np.argmin(errors))]
 
 
-def _cv_rmse(x: np.ndarray, y: np.ndarray, fold: np.ndarray,
+def cross_validated_rmse(x: np.ndarray, y: np.ndarray, fold: np.ndarray,
              alphas: tuple[float, ...]) -> tuple[float, float, list[float]]:
     """Outer blocked CV; the ridge strength is chosen inside each training set (nested)."""
     pred, const, chosen = np.empty_like(y), np.empty_like(y), []
@@ -260,7 +260,7 @@ def compute_oracle_floor(features: pd.DataFrame, labels: pd.DataFrame, pois: pd.
             y = subset[metric].to_numpy(np.float64)
             span = y.max() - y.min()
             y = (y - y.min()) / (span if span > 0 else 1.0)
-            oracle, constant, chosen = _cv_rmse(x, y, fold, tuple(alphas))
+            oracle, constant, chosen = cross_validated_rmse(x, y, fold, tuple(alphas))
             rows.append({"experiment": name, "metric": metric, "pois": int(mask.sum()),
                          "rmse_oracle": oracle, "rmse_constant": constant,
                          "skill": 1.0 - oracle / constant if constant > 0 else np.nan,
