@@ -221,6 +221,20 @@ def overlap_distance_m(size_m: float = PATCH_SIZE_M) -> float:
     return size_m * math.sqrt(2.0)
 
 
+def block_cells(pois: pd.DataFrame, block_m: float, group_column: str | None,
+                sort: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, pd.MultiIndex]:
+    """The ``block_m`` square cell of each POI, per ``group_column`` value (one plane when
+    ``None``): ``xy (N, 2)`` m, ``group (N,)``, ``codes (N,)`` into the distinct cells
+    ``uniques`` (group, column, row), in order of appearance or sorted."""
+    xy = pois[["x", "y"]].to_numpy(np.float64)
+    cell = np.floor(xy / block_m).astype(np.int64)
+    group = (pois[group_column].astype(str).to_numpy() if group_column
+             else np.zeros(len(pois), dtype=str))
+    codes, uniques = pd.factorize(pd.MultiIndex.from_arrays([group, cell[:, 0], cell[:, 1]]),
+                                  sort=sort)
+    return xy, group, codes, uniques
+
+
 def spatial_folds(pois: pd.DataFrame, k: int, block_m: float, rng: np.random.Generator,
                   size_m: float = PATCH_SIZE_M,
                   group_column: str | None = None) -> list[list[str]]:
@@ -245,12 +259,7 @@ def spatial_folds(pois: pd.DataFrame, k: int, block_m: float, rng: np.random.Gen
                         f", got {block_m!r}")
     _check_k(k, len(pois))
     ids = pois["poi_id"].to_numpy()
-    xy = pois[["x", "y"]].to_numpy(np.float64)
-    cell = np.floor(xy / block_m).astype(np.int64)
-    group = (pois[group_column].astype(str).to_numpy() if group_column
-             else np.zeros(len(pois), dtype=str))
-    keys = pd.MultiIndex.from_arrays([group, cell[:, 0], cell[:, 1]])
-    codes, uniques = pd.factorize(keys, sort=True)
+    xy, group, codes, uniques = block_cells(pois, block_m, group_column, sort=True)
     counts = np.bincount(codes, minlength=len(uniques))
     group_of_cell = pd.factorize(uniques.get_level_values(0))[0]
     fold_of_cell = np.empty(len(uniques), dtype=np.int64)
@@ -320,11 +329,7 @@ def spatial_validation_split(pois: pd.DataFrame, train_ids: Sequence[str], fract
     subset = pois[pois["poi_id"].isin(wanted)]
     if len(subset) != len(wanted):
         raise DataError("some training POIs are missing from the POI table")
-    xy = subset[["x", "y"]].to_numpy(np.float64)
-    cell = np.floor(xy / block_m).astype(np.int64)
-    group = (subset[group_column].astype(str).to_numpy() if group_column
-             else np.zeros(len(subset), dtype=str))
-    codes, uniques = pd.factorize(pd.MultiIndex.from_arrays([group, cell[:, 0], cell[:, 1]]))
+    xy, group, codes, uniques = block_cells(subset, block_m, group_column)
     if len(uniques) < 2:
         raise DataError(f"the {len(subset)} training POIs lie in one {block_m} m block: no "
                         "spatial validation share is possible")
