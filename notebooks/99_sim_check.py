@@ -81,6 +81,16 @@ pd.DataFrame(found.get("oracle_floor_visible", []))
 pd.DataFrame(found.get("relief_visibility", []))
 
 # %% [markdown]
+# Why not: the ground's radiance is albedo times irradiance, so in log units the relief's shading
+# and the painted texture add. Per session and material of the open ground, measured on the
+# full-resolution world at simulation time (`uavterrain.sim.appearance`), their contrast over
+# 0.1–1 m wavelengths (a wheel's bumps inside one patch): `shading_share` is the relief's part
+# of the variance the camera sees at those scales.
+
+# %%
+pd.DataFrame(found.get("appearance_contrast", []))
+
+# %% [markdown]
 # The trained predictor (`06_training`, Whole row, both views and split modes) beside that floor
 # and its own constant predictor; `gap_closed_*` is the share of the constant-to-oracle gap each
 # view's images closed (1: the floor reached, 0: no better than the mean).

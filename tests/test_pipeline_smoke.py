@@ -62,6 +62,11 @@ def test_dvc_repro_runs_every_stage_on_the_smoke_profile(tmp_path: Path,
     assert set(cv["rmse"]) == {"random", "spatial"}
     assert {"ugv", "uav"} <= set(cv["rmse"]["spatial"]["whole"])
     assert len(check["findings"]["learned_vs_oracle"]) == 6
+    # every forest session measured its relief shading against its texture when it was simulated
+    contrast = pd.DataFrame(check["findings"]["appearance_contrast"])
+    sites = yaml.safe_load((root / "params.yaml").read_text())["sim"]["sites"]
+    assert set(contrast["session"]) == set(sites)
+    assert contrast["shading_share"].between(0.0, 1.0).all()
     assert (root / "tables" / "table1.tex").read_text().count(r"\bottomrule") == 1
     # a second repro has nothing to do: every stage's inputs are what the lock recorded
     again = subprocess.run(dvc + ["status"], cwd=root, capture_output=True, text=True, check=True)

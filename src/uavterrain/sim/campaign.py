@@ -18,6 +18,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from uavterrain.geodesy import enu_offset_origin
+from uavterrain.sim.appearance import appearance_contrast
 from uavterrain.sim.capture import (GroundCameraMount, add_ground_camera, prepare_session_world,
                                     record_drone_video)
 from uavterrain.sim.calibration_capture import calibration_stream, record_calibration
@@ -119,6 +120,8 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
                      origin=origin, extra={"robot_clock_start_s": t0, "world_recipe": recipe})
     write_flight_truth(truth_dir / session, flight)
     add_truth_items(truth_dir, session, {
+        # measured here, on the full-resolution world the cameras saw (the truth is decimated)
+        "appearance_contrast": appearance_contrast(world, rw.lighting),
         "drone_clock_offset_s": flight.clock_offset_s,
         "ground_camera_frames": frames[0] if frames else 0,
         "ground_camera_extrinsics": {"T_base_cam": mount.transform().tolist(),

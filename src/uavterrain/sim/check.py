@@ -154,6 +154,9 @@ def findings(root: Path) -> dict[str, Any]:
     from uavterrain.sim.oracle import compute_oracle_floor, read_patch_features
 
     out: dict[str, Any] = {}
+    contrast = appearance_rows(root / "data" / "sim_truth")
+    if contrast:
+        out["appearance_contrast"] = contrast
     if (root / "data" / "patches" / "index.parquet").is_file():
         out["patch_geometry"] = patch_geometry_report(root)
     if (root / "data" / "labels.parquet").is_file():
@@ -174,6 +177,21 @@ def findings(root: Path) -> dict[str, Any]:
             out["learned_vs_oracle"] = learned_against_oracle(
                 json.loads(cv.read_text(encoding="utf-8")), floor, visible)
     return out
+
+
+def appearance_rows(truth_dir: Path) -> list[dict[str, Any]]:
+    """Each session's ``appearance_contrast`` (relief shading against albedo texture, per
+    material of its open ground; :mod:`uavterrain.sim.appearance`), with ``session`` prepended.
+    Sessions simulated before it was measured have none and add no row."""
+    from uavterrain.sim.truth import list_truth_sessions, read_truth
+
+    if not truth_dir.is_dir():
+        return []
+    rows = []
+    for session in list_truth_sessions(truth_dir):
+        for row in read_truth(truth_dir, session).get("appearance_contrast", []):
+            rows.append({"session": session, **row})
+    return rows
 
 
 def learned_against_oracle(cv_metrics: dict[str, Any], floor: pd.DataFrame,

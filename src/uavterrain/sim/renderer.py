@@ -177,7 +177,10 @@ def _cell_max(a: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(a[:-1, :-1], a[:-1, 1:]), np.maximum(a[1:, :-1], a[1:, 1:]))
 
 
-def _ground_radiance(world: World, lighting: Lighting) -> np.ndarray:
+def ground_irradiance(world: World, lighting: Lighting) -> np.ndarray:
+    """(H, W) float32 irradiance over pi that lights each ground cell: the sun on the surface
+    normal of ``height_m`` plus the sky, both dimmed by the canopy above (Beer-Lambert); the
+    ground's radiance is its albedo times this (linear, the units of :class:`Lighting`)."""
     h = world.height_m.astype(np.float32)
     gy, gx = np.gradient(h, world.resolution_m)
     inv = 1.0 / np.sqrt(gx * gx + gy * gy + 1.0)
@@ -190,7 +193,11 @@ def _ground_radiance(world: World, lighting: Lighting) -> np.ndarray:
     cos_sun = np.clip(n[0] * s[0] + n[1] * s[1] + n[2] * s[2], 0.0, None)
     light = (lighting.sun_irradiance * cos_sun * t_sun
              + lighting.sky_irradiance * 0.5 * (1.0 + n[2]) * t_sky) / np.pi
-    return world.albedo.astype(np.float32) * light[..., None].astype(np.float32)
+    return light.astype(np.float32)
+
+
+def _ground_radiance(world: World, lighting: Lighting) -> np.ndarray:
+    return world.albedo.astype(np.float32) * ground_irradiance(world, lighting)[..., None]
 
 
 @dataclass
