@@ -85,7 +85,8 @@ pd.DataFrame(found.get("relief_visibility", []))
 # and the painted texture add. Per session and material of the open ground, measured on the
 # full-resolution world at simulation time (`uavterrain.sim.appearance`), their contrast over
 # 0.1–1 m wavelengths (a wheel's bumps inside one patch): `shading_share` is the relief's part
-# of the variance the camera sees at those scales.
+# of the variance the camera sees at those scales. The sun stands where it stood for each
+# session's clock and GNSS origin (`uavterrain.sim.solar`); a low morning sun shows more relief.
 
 # %%
 pd.DataFrame(found.get("appearance_contrast", []))

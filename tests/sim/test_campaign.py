@@ -135,3 +135,26 @@ def test_drone_video_runs_in_its_own_clock(campaign: Path) -> None:
     first_imu = messages["/mti30/data"][0][1].header.stamp
     assert flight["t"].iloc[0] < first_imu.sec + 1e-9 * first_imu.nanosec
     assert abs(offset) <= profile_params("smoke")["sim"]["drone"]["clock_offset_max_s"]
+
+
+def test_a_night_time_clock_is_refused_before_anything_is_written(tmp_path: Path) -> None:
+    from uavterrain.sim.solar import SolarError
+
+    params = _smoke(["trails"])
+    params["robot_start_unix_s"] = 1693440000.0   # 2023-08-31 00:00 UTC: 20:00 at the site
+    with pytest.raises(SolarError, match="sun is"):
+        record_campaign(params, tmp_path / "raw", tmp_path / "truth", progress=False)
+    assert not (tmp_path / "raw").exists() and not (tmp_path / "truth").exists()
+
+
+def test_each_session_records_the_sun_of_its_clock_and_place(campaign: Path) -> None:
+    from uavterrain.sim.solar import sun_direction_enu
+    from uavterrain.sim.truth import read_truth
+
+    truth = read_truth(campaign / "truth", "trails")
+    origin = truth["enu_origin"]
+    sun = sun_direction_enu(float(truth["robot_clock_start_s"]), float(origin["latitude_deg"]),
+                            float(origin["longitude_deg"]))
+    assert truth["sun"]["elevation_deg"] == pytest.approx(np.degrees(np.arcsin(sun[2])), abs=0.01)
+    assert truth["appearance_contrast"] and all(
+        0.0 <= row["shading_share"] <= 1.0 for row in truth["appearance_contrast"])

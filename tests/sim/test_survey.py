@@ -23,7 +23,8 @@ def survey(tmp_path_factory: pytest.TempPathFactory):
     world = flat_world(40.0, 0.05)
     world.albedo[:] = np.clip(0.3 + 0.05 * rng.standard_normal(world.albedo.shape[:2]), 0, 1)[..., None]
     folder = tmp_path_factory.mktemp("campus") / "survey"
-    truth = record_survey(folder, world, 8, ORIGIN, 1.7e9, rng, SurveyPlan(altitude_m=15.0))
+    # 2023-08-30 18:26 UTC: early afternoon at the site, the sun 46° up
+    truth = record_survey(folder, world, 8, ORIGIN, 1693419960.0, rng, SurveyPlan(altitude_m=15.0))
     return folder, world, truth
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from uavterrain.geodesy import enu_offset_origin
+from uavterrain.geodesy import GeodeticPoint, enu_offset_origin
 from uavterrain.sim.appearance import appearance_contrast
 from uavterrain.sim.capture import (GroundCameraMount, add_ground_camera, prepare_session_world,
                                     record_drone_video)
@@ -25,9 +25,11 @@ from uavterrain.sim.calibration_capture import calibration_stream, record_calibr
 from uavterrain.sim.config import FOREST_SITES, TERRAIN_OF_SITE, SimConfig
 from uavterrain.sim.proprioception import simulate_proprioception
 from uavterrain.sim.records import Proprioception
+from uavterrain.sim.renderer import Lighting
 from uavterrain.sim.recorder import write_session
 from uavterrain.sim.terrain import build_campus_world, build_site_world, site_summary
 from uavterrain.sim.flight import DroneConfig, DroneTrajectory
+from uavterrain.sim.solar import daylight
 from uavterrain.sim.survey import SurveyPlan, record_survey
 from uavterrain.sim.truth import add_truth_items, write_site_truth, write_truth_readme
 from uavterrain.sim.world import World
@@ -67,6 +69,20 @@ def session_name(site: str) -> str:
     return site
 
 
+def session_clock_and_origin(config: SimConfig, index: int) -> tuple[float, GeodeticPoint]:
+    """Robot-clock start (Unix s) and WGS84 ENU origin of forest site number ``index``."""
+    origin = enu_offset_origin(config.site_origin, east_m=index * config.site_spacing_m,
+                               north_m=0.0)
+    return config.robot_start_unix_s + index * SESSION_SPACING_S, origin
+
+
+def session_daylight(config: SimConfig, index: int) -> Lighting:
+    """The sun where it stood at the session's start, over its site's GNSS origin
+    (:class:`~uavterrain.sim.solar.SolarError` at night)."""
+    t0, origin = session_clock_and_origin(config, index)
+    return daylight(t0, origin.latitude_deg, origin.longitude_deg)
+
+
 def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
                 truth_dir: Path, mount: GroundCameraMount = GroundCameraMount()) -> SessionRecord:
     """Synthesise one site's world, drive it, film it from the robot and the drone, write it all.
@@ -80,11 +96,10 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
     start = time.perf_counter()
     world = build_site_world(site, config.world, world_rng)
     timings["world"] = time.perf_counter() - start
-    t0 = config.robot_start_unix_s + index * SESSION_SPACING_S
+    t0, origin = session_clock_and_origin(config, index)
     start = time.perf_counter()
     proprio = simulate_proprioception(world, config.drive, drive_rng, t0_s=t0)
     timings["drive"] = time.perf_counter() - start
-    origin = enu_offset_origin(config.site_origin, east_m=index * config.site_spacing_m, north_m=0.0)
     session = session_name(site)
     meta: dict[str, Any] = {
         "session": session, "terrain": TERRAIN_OF_SITE[site], "site": f"montmorency_{site}",
@@ -93,7 +108,8 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
                  f"{config.drive.speed_mps} m/s with supervisor corrections",
     }
     start = time.perf_counter()
-    rw = prepare_session_world(world)
+    lighting = session_daylight(config, index)
+    rw = prepare_session_world(world, lighting)
     ground_rng, drone_rng, clock_rng = camera_rng.spawn(3)
     frames: list[int] = []
 
@@ -122,6 +138,8 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
     add_truth_items(truth_dir, session, {
         # measured here, on the full-resolution world the cameras saw (the truth is decimated)
         "appearance_contrast": appearance_contrast(world, rw.lighting),
+        "sun": {"elevation_deg": round(lighting.sun_elevation_deg, 3),
+                "azimuth_enu_deg": round(lighting.sun_azimuth_deg, 3)},
         "drone_clock_offset_s": flight.clock_offset_s,
         "ground_camera_frames": frames[0] if frames else 0,
         "ground_camera_extrinsics": {"T_base_cam": mount.transform().tolist(),
@@ -145,10 +163,12 @@ def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
                     progress: bool = True) -> tuple[list[SessionRecord], World]:
     """Record every configured site and build the campus world; return them for the notebook.
 
-    Parameters are validated first (:class:`~uavterrain.sim.config.SimConfigError`), before any
-    file is written.
+    Parameters are validated first (:class:`~uavterrain.sim.config.SimConfigError`; a session
+    clock at night: :class:`~uavterrain.sim.solar.SolarError`), before any file is written.
     """
     config = SimConfig.from_params(params)
+    for site in config.sites:   # a night-time clock is refused before anything is written
+        session_daylight(config, FOREST_SITES.index(site))
     raw_dir, truth_dir = Path(raw_dir), Path(truth_dir)
     raw_dir.mkdir(parents=True, exist_ok=True)
     truth_dir.mkdir(parents=True, exist_ok=True)

@@ -23,7 +23,8 @@ from uavterrain.sim.flight import DroneConfig, DroneTrajectory, fly_drone
 from uavterrain.sim.recorder import (GROUND_CAMERA_FRAME, GROUND_CAMERA_INFO_TOPIC, GROUND_IMAGE_TOPIC,
                                      BagRecorder)
 from uavterrain.sim.records import TrueMotion
-from uavterrain.sim.renderer import RenderWorld, Scene, prepare_world, render, robot_box
+from uavterrain.sim.renderer import (Lighting, RenderWorld, Scene, prepare_world, render,
+                                     robot_box)
 
 
 class CaptureError(RuntimeError):
@@ -139,6 +140,7 @@ def record_drone_video(folder: Path, rw: RenderWorld, truth: TrueMotion, scale: 
     return flight
 
 
-def prepare_session_world(world) -> RenderWorld:
-    """The renderer's acceleration structures of a world (built once per session)."""
-    return prepare_world(world)
+def prepare_session_world(world, lighting: Lighting | None = None) -> RenderWorld:
+    """The renderer's acceleration structures of a world under the session's daylight (built once
+    per session; the renderer's default sun when ``lighting`` is None)."""
+    return prepare_world(world) if lighting is None else prepare_world(world, lighting)

@@ -181,16 +181,19 @@ def findings(root: Path) -> dict[str, Any]:
 
 def appearance_rows(truth_dir: Path) -> list[dict[str, Any]]:
     """Each session's ``appearance_contrast`` (relief shading against albedo texture, per
-    material of its open ground; :mod:`uavterrain.sim.appearance`), with ``session`` prepended.
-    Sessions simulated before it was measured have none and add no row."""
+    material of its open ground; :mod:`uavterrain.sim.appearance`), with ``session`` and the
+    session's ``sun_elevation_deg`` (None when not recorded) prepended. Sessions simulated
+    before it was measured have none and add no row."""
     from uavterrain.sim.truth import list_truth_sessions, read_truth
 
     if not truth_dir.is_dir():
         return []
     rows = []
     for session in list_truth_sessions(truth_dir):
-        for row in read_truth(truth_dir, session).get("appearance_contrast", []):
-            rows.append({"session": session, **row})
+        doc = read_truth(truth_dir, session)
+        sun = doc.get("sun") or {}
+        for row in doc.get("appearance_contrast", []):
+            rows.append({"session": session, "sun_elevation_deg": sun.get("elevation_deg"), **row})
     return rows
 
 

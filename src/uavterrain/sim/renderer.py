@@ -5,7 +5,8 @@ and the drone's Mavic 3E (DESIGN.md "Boundaries"). What a ray can hit:
 
 - the ground: the bilinear surface through ``World.height_m``, found by a max-mipmap march with an
   exact per-cell solve, so a 3 cm root is never stepped over; its radiance (albedo lit by the
-  surface normal, sun + sky, dimmed under canopy) is baked once per world into a pyramid that is
+  surface normal, sun + sky, dimmed under canopy, in the cast shadows of the relief) is baked
+  once per world into a pyramid that is
   sampled at the level matching the pixel's footprint, with taps along the footprint's long axis;
 - leaves: seeded voxels of edge ``World.leaf_voxel_m`` inside ``[ground, ground + canopy]``, each
   holding with probability ``3(1 - exp(-G·LAD·e))`` (G = 0.5) one flat leaf, a random plane
@@ -34,6 +35,9 @@ from uavterrain.sim.world import World
 
 #: Warthog body: length, width, height to the roof (m); base_link at the centre of its footprint
 ROBOT_SIZE_M = (1.52, 1.38, 0.83)
+#: the longest shadow of the ground's relief that is traced (m): rocks, roots and logs stand
+#: below 0.35 m, whose shadows stay within 1 m down to a sun 20° up
+SHADOW_REACH_M = 1.0
 
 
 class RendererError(ValueError):
@@ -177,10 +181,42 @@ def _cell_max(a: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(a[:-1, :-1], a[:-1, 1:]), np.maximum(a[1:, :-1], a[1:, 1:]))
 
 
+def sun_visibility(height_m: np.ndarray, resolution_m: float, sun: np.ndarray,
+                   reach_m: float = SHADOW_REACH_M) -> np.ndarray:
+    """(H, W) bool: cells of a height field that see the sun, i.e. lie in no cast shadow.
+
+    ``height_m``: (H, W) raster (``[i, j]`` at ``y = i·res``, ``x = j·res``); ``sun``: (3,)
+    unit vector towards the sun, ENU. A cell is shadowed when a cell towards the sun, at a
+    horizontal distance ``d ≤ reach_m``, rises above ``d·tan(elevation)`` over it (nearest-cell
+    march along the sun's azimuth; each cell offset tested once, at its exact distance).
+    """
+    h = np.asarray(height_m, dtype=np.float32)
+    horizontal = math.hypot(float(sun[0]), float(sun[1]))
+    lit = np.ones(h.shape, bool)
+    if horizontal < 1e-9 or sun[2] <= 0:
+        return lit if sun[2] > 0 else ~lit
+    tan_elevation = float(sun[2]) / horizontal
+    east, north = float(sun[0]) / horizontal, float(sun[1]) / horizontal
+    steps = np.arange(0.5, reach_m / resolution_m + 0.5, 0.5)
+    offsets = dict.fromkeys(zip(np.rint(steps * north).astype(int).tolist(),
+                                np.rint(steps * east).astype(int).tolist()))
+    rows, cols = h.shape
+    for di, dj in offsets:
+        if (di, dj) == (0, 0) or abs(di) >= rows or abs(dj) >= cols:
+            continue
+        rise = math.hypot(di, dj) * resolution_m * tan_elevation
+        # the cell (i + di, j + dj) lies towards the sun of cell (i, j)
+        here = (slice(max(-di, 0), rows - max(di, 0)), slice(max(-dj, 0), cols - max(dj, 0)))
+        there = (slice(max(di, 0), rows - max(-di, 0)), slice(max(dj, 0), cols - max(-dj, 0)))
+        lit[here] &= h[there] <= h[here] + np.float32(rise)
+    return lit
+
+
 def ground_irradiance(world: World, lighting: Lighting) -> np.ndarray:
     """(H, W) float32 irradiance over pi that lights each ground cell: the sun on the surface
-    normal of ``height_m`` plus the sky, both dimmed by the canopy above (Beer-Lambert); the
-    ground's radiance is its albedo times this (linear, the units of :class:`Lighting`)."""
+    normal of ``height_m`` where no relief casts a shadow on it (:func:`sun_visibility`), plus
+    the sky, both dimmed by the canopy above (Beer-Lambert); the ground's radiance is its albedo
+    times this (linear, the units of :class:`Lighting`)."""
     h = world.height_m.astype(np.float32)
     gy, gx = np.gradient(h, world.resolution_m)
     inv = 1.0 / np.sqrt(gx * gx + gy * gy + 1.0)
@@ -191,6 +227,7 @@ def ground_irradiance(world: World, lighting: Lighting) -> np.ndarray:
     t_sun = np.exp(-rm.G_LEAF * lai / max(s[2], 0.05))
     t_sky = np.exp(-1.66 * rm.G_LEAF * lai)
     cos_sun = np.clip(n[0] * s[0] + n[1] * s[1] + n[2] * s[2], 0.0, None)
+    cos_sun *= sun_visibility(h, world.resolution_m, s)
     light = (lighting.sun_irradiance * cos_sun * t_sun
              + lighting.sky_irradiance * 0.5 * (1.0 + n[2]) * t_sky) / np.pi
     return light.astype(np.float32)

@@ -19,6 +19,7 @@ from uavterrain.atomic import staged_folder
 from uavterrain.geodesy import enu_to_geodetic
 from uavterrain.sim.camera import apply_sensor, auto_exposure, encode_jpeg, mavic_3e, nadir_pose
 from uavterrain.sim.renderer import Scene, prepare_world, render
+from uavterrain.sim.solar import daylight
 from uavterrain.sim.world import World
 
 
@@ -75,7 +76,7 @@ def record_survey(folder: Path, world: World, scale: int, origin, start_time_s: 
     centres, yaws = plan_lawnmower(world, plan, (along, across))
     steps = np.r_[0.0, np.linalg.norm(np.diff(centres, axis=0), axis=1)]
     times = start_time_s + np.cumsum(steps / plan.speed_mps)
-    rw = prepare_world(world)
+    rw = prepare_world(world, daylight(start_time_s, float(origin[0]), float(origin[1])))
     scene = Scene(lighting=rw.lighting)
     truth, rows = [], []
     with staged_folder(folder) as scratch:

@@ -124,7 +124,7 @@ read it, so nothing here can leak into a result.
 | `<session>/world/objects.parquet` | discrete objects (rocks, roots, logs, holes…): `kind, x, y` in m ENU, plus sizes |
 | `<session>/world/world.json` | site, resolution, raster origin `(x0, y0)`, seed, layer dtypes and units |
 | `<session>/motion.parquet` | the true motion of base_link (columns below), at the IMU rate or finer |
-| `<session>/{TRUTH_YAML}` | site, the WGS84 origin of the site's ENU frame, clock facts, and items added by later simulation steps (true extrinsics, drone clock offset, per-patch features), each under its own key |
+| `<session>/{TRUTH_YAML}` | site, the WGS84 origin of the site's ENU frame, clock facts, and items added by later simulation steps (true extrinsics, drone clock offset, the sun of the session, relief shading against albedo texture per material), each under its own key |
 
 Times are float64 seconds in the robot clock, the clock of the bag's header stamps. Frames follow
 REP 103/105: local ENU per site (x east, y north, metres), yaw counter-clockwise from east.
