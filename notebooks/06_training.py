@@ -58,14 +58,21 @@ from IPython.display import Markdown, display
 
 from uavterrain import paths
 from uavterrain.atomic import staged_folder
-from uavterrain.crossval import CrossValConfig, read_crossval_data, run_crossval
+from uavterrain.crossval import VIEWS, CrossValConfig, read_crossval_data, run_crossval
 from uavterrain.model import select_device
 from uavterrain.paper import ABSTRACT_IMPROVEMENT, improvement_per_cell, mean_improvement, table1
 from uavterrain.plotting import VIEW_COLORS, save_figure, use_style
 from uavterrain.probe import one_hot, patch_statistics, ridge_rmse
-from uavterrain.scoring import (block_bootstrap_improvement, paired_errors, score_folds,
-                                spatial_blocks, subset_decomposition, summarise_folds,
-                                view_improvement)
+from uavterrain.scoring import (
+    block_bootstrap_improvement,
+    constant_errors,
+    paired_errors,
+    score_folds,
+    spatial_blocks,
+    subset_decomposition,
+    summarise_folds,
+    view_improvement,
+)
 from uavterrain.tables import table1_cells, write_table1
 
 use_style()
@@ -292,6 +299,26 @@ intervals = pd.DataFrame(intervals)
 display(intervals.round(4))
 
 # %% [markdown]
+# ## Does either view beat the mean? The same interval against the constant
+# The question the spatial split exists to ask, with its uncertainty: per view, the skill
+# $(\mathrm{RMSE_{const}} - \mathrm{RMSE_{net}}) / \mathrm{RMSE_{const}}$ of the Whole row over the
+# training-mean predictor of each POI's own fold, with the same block bootstrap. An interval that
+# straddles 0 means five folds of this campaign cannot tell the network from the mean.
+
+# %%
+skill = []
+for split in config.splits:
+    for view in VIEWS:
+        for metric in ("m_z", "m_omega", "m_p"):
+            errors = constant_errors(result.predictions, "whole", split, metric, view)
+            skill.append({"split": split, "view": view, "metric": metric,
+                          **block_bootstrap_improvement(errors, blocks, boot["n_boot"], rng,
+                                                        boot["level"],
+                                                        columns=("constant", "network"))})
+skill = pd.DataFrame(skill).rename(columns={"improvement": "skill"})
+display(skill.round(4))
+
+# %% [markdown]
 # ## Learning curves (Whole rows)
 # Validation loss (MSE, normalised labels) per epoch and fold; the marked epoch is the one kept.
 
@@ -315,7 +342,8 @@ written = save_figure(fig, "train_curves")
 # %% [markdown]
 # ## Metrics for DVC
 # `results/cv/metrics.json`: per split, row, view and metric the mean and std RMSE and the
-# constant predictor's; the improvements; the bootstrap intervals; the time the stage took.
+# constant predictor's; the improvements; the bootstrap intervals (UAV against UGV, each view
+# against the constant); the time the stage took.
 
 # %%
 def nested(table: pd.DataFrame) -> dict:
@@ -342,6 +370,9 @@ metrics = {
                                             "ci_high": r.ci_high,
                                             "share_not_better": r.share_not_better}
                   for r in intervals.itertuples()},
+    "skill_over_constant": {f"{r.split}/{r.view}/{r.metric}": {
+        "skill": r.skill, "ci_low": r.ci_low, "ci_high": r.ci_high,
+        "share_not_better": r.share_not_better} for r in skill.itertuples()},
     "timing": {"seconds": elapsed, "images": images, "device": device.type},
 }
 (paths.results_dir() / "cv" / "metrics.json").write_text(json.dumps(metrics, indent=2),

@@ -11,6 +11,7 @@ import pytest
 from uavterrain.scoring import (
     ScoringError,
     block_bootstrap_improvement,
+    constant_errors,
     paired_errors,
     score_folds,
     spatial_blocks,
@@ -103,6 +104,34 @@ def test_bootstrap_of_exchangeable_views_covers_zero_and_widens_with_blocks() ->
     assert 0.05 < blocked["share_not_better"] < 0.95
     assert (blocked["ci_high"] - blocked["ci_low"]) > 1.5 * (per_poi["ci_high"]
                                                              - per_poi["ci_low"])
+
+
+def test_skill_over_the_constant_is_exact_when_the_network_shrinks_every_error() -> None:
+    """A network whose error at every POI is 0.8 of the constant's: skill 1 − 0.8, certain; the
+    constant against itself: no skill, never better."""
+    rng = np.random.default_rng(6)
+    predictions = make_predictions(rng)
+    uav = predictions["view"] == "uav"
+    predictions.loc[uav, "prediction"] = (predictions["label"] + 0.8 * (predictions["constant"]
+                                                                        - predictions["label"]))
+    pois = pd.DataFrame({"poi_id": predictions["poi_id"].unique(), "session": "s",
+                         "x": np.arange(60) * 0.3, "y": 0.0})
+    blocks = spatial_blocks(pois, 3.0)
+    errors = constant_errors(predictions, "whole", "random", "m_z", "uav")
+    assert list(errors.columns) == ["constant", "network"] and len(errors) == 60
+    # the squared errors, recomputed by hand for one POI
+    first = predictions[uav].iloc[0]
+    assert errors.loc[first["poi_id"], "constant"] == pytest.approx(
+        (first["constant"] - first["label"]) ** 2)
+    out = block_bootstrap_improvement(errors, blocks, 500, rng, columns=("constant", "network"))
+    assert out["improvement"] == pytest.approx(0.2)
+    assert out["ci_low"] == pytest.approx(0.2) and out["ci_high"] == pytest.approx(0.2)
+    assert out["rmse_network"] == pytest.approx(0.8 * out["rmse_constant"])
+    same = errors.assign(network=errors["constant"])
+    flat = block_bootstrap_improvement(same, blocks, 500, rng, columns=("constant", "network"))
+    assert flat["improvement"] == 0.0 and flat["share_not_better"] == 1.0
+    with pytest.raises(ScoringError, match="no predictions"):
+        constant_errors(predictions, "whole", "spatial", "m_z", "uav")
 
 
 def test_unpaired_predictions_are_refused() -> None:

@@ -1,6 +1,7 @@
 """Scores of the cross-validated predictions (``results/cv/predictions.parquet``): RMSE per fold and
 its spread, the constant predictor beside it, the improvement of one view over the other, how a
-pooled RMSE relates to its subsets', and a paired block-bootstrap interval for UAV against UGV.
+pooled RMSE relates to its subsets', and paired block-bootstrap intervals for UAV against UGV and
+for each view's network against the constant predictor.
 
 All RMSEs are in the normalised units of the experiment that produced the predictions.
 """
@@ -135,16 +136,37 @@ def paired_errors(predictions: pd.DataFrame, experiment: str, split: str,
     return wide[["ugv", "uav"]]
 
 
-def block_bootstrap_improvement(errors: pd.DataFrame, blocks: pd.Series, n_boot: int,
-                                rng: np.random.Generator, level: float = 0.95) -> dict[str, float]:
-    """Paired block bootstrap of ``(RMSE_UGV − RMSE_UAV) / RMSE_UGV``, POIs pooled over folds.
+def constant_errors(predictions: pd.DataFrame, experiment: str, split: str, metric: str,
+                    view: str) -> pd.DataFrame:
+    """Squared errors per held-out POI of the training-mean predictor and of the network of one
+    view: columns ``constant``, ``network``, index poi_id (for :func:`block_bootstrap_improvement`
+    with ``columns=("constant", "network")``: the network's skill over the mean)."""
+    _require(predictions, ["constant"], "predictions")
+    rows = predictions[(predictions["experiment"] == experiment) & (predictions["split"] == split)
+                       & (predictions["metric"] == metric) & (predictions["view"] == view)]
+    if rows.empty:
+        raise ScoringError(f"{experiment}/{split}/{metric}/{view}: no predictions")
+    errors = pd.DataFrame({"constant": (rows["constant"] - rows["label"]).to_numpy() ** 2,
+                           "network": (rows["prediction"] - rows["label"]).to_numpy() ** 2},
+                          index=rows["poi_id"].to_numpy())
+    return errors.groupby(level=0).mean()
 
-    ``errors``: squared errors per POI (:func:`paired_errors`); ``blocks``: block label per POI
-    (:func:`spatial_blocks`). Whole blocks are resampled with replacement, both views together,
-    so the interval respects that neighbouring patches overlap and that the views are paired.
-    Returns the point estimate, the percentile interval and ``share_not_better``: the share of
-    resamples in which UAV is not better (a one-sided bootstrap p-value).
+
+def block_bootstrap_improvement(errors: pd.DataFrame, blocks: pd.Series, n_boot: int,
+                                rng: np.random.Generator, level: float = 0.95,
+                                columns: tuple[str, str] = ("ugv", "uav")) -> dict[str, float]:
+    """Paired block bootstrap of ``(RMSE_ref − RMSE_cand) / RMSE_ref``, POIs pooled over folds.
+
+    ``errors``: squared errors per POI, one column per predictor (:func:`paired_errors`: UGV
+    against UAV; :func:`constant_errors`: the mean against the network); ``columns``: (reference,
+    candidate); ``blocks``: block label per POI (:func:`spatial_blocks`). Whole blocks are
+    resampled with replacement, both predictors together, so the interval respects that
+    neighbouring patches overlap and that the errors are paired. Returns ``rmse_<column>`` of
+    both, the point estimate, the percentile interval and ``share_not_better``: the share of
+    resamples in which the candidate is not better (a one-sided bootstrap p-value).
     """
+    reference, candidate = columns
+    _require(errors, list(columns), "errors")
     if n_boot < 100:
         raise ScoringError(f"n_boot must be ≥ 100, got {n_boot}")
     missing = errors.index.difference(blocks.index)
@@ -154,16 +176,17 @@ def block_bootstrap_improvement(errors: pd.DataFrame, blocks: pd.Series, n_boot:
     n_blocks = len(uniques)
     count = np.bincount(codes, minlength=n_blocks).astype(np.float64)
     sse = {v: np.bincount(codes, weights=errors[v].to_numpy(), minlength=n_blocks)
-           for v in ("ugv", "uav")}
+           for v in columns}
     draws = rng.integers(n_blocks, size=(n_boot, n_blocks))
     weights = np.stack([np.bincount(d, minlength=n_blocks) for d in draws]).astype(np.float64)
     n = weights @ count
-    ugv, uav = np.sqrt(weights @ sse["ugv"] / n), np.sqrt(weights @ sse["uav"] / n)
-    boot = (ugv - uav) / ugv
-    r_ugv, r_uav = rmse_from_sse(sse["ugv"], count), rmse_from_sse(sse["uav"], count)
+    ref, cand = (np.sqrt(weights @ sse[v] / n) for v in columns)
+    boot = (ref - cand) / ref
+    r_ref, r_cand = (rmse_from_sse(sse[v], count) for v in columns)
     alpha = (1.0 - level) / 2.0
     low, high = np.quantile(boot, [alpha, 1.0 - alpha])
-    return {"rmse_ugv": r_ugv, "rmse_uav": r_uav, "improvement": (r_ugv - r_uav) / r_ugv,
+    return {f"rmse_{reference}": r_ref, f"rmse_{candidate}": r_cand,
+            "improvement": (r_ref - r_cand) / r_ref,
             "ci_low": float(low), "ci_high": float(high), "level": level,
             "share_not_better": float(np.mean(boot <= 0.0)), "blocks": n_blocks,
             "pois": int(count.sum()), "n_boot": n_boot}
