@@ -172,6 +172,7 @@ train:
     subset_epochs: 1            # terrain rows
     batch_size: 32
     lr: 1.0e-3                  # peak of the one-cycle schedule
+    subset_lr: 1.0e-4           # terrain rows; null: lr. Fine-tuning from Whole at lr undoes it
     schedule: onecycle          # onecycle | constant (paper: one rate, 5e-5)
     precision: bf16             # bf16 mixed precision (AMX/AVX512-BF16 CPUs, GPUs) | fp32
     augment: true               # training patches mirrored left-right / front-back at random

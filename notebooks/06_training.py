@@ -127,11 +127,11 @@ if config.spatial_rows == "whole" and "spatial" in config.splits:
     settings.append("the spatial split on the Whole row only")
 if config.subset_init == "whole":
     settings.append(f"terrain rows fine-tuned for {config.subset_epochs} "
-                    f"epoch{'s' * (config.subset_epochs != 1)} from their fold's Whole model "
-                    "(never trained on their held-out POIs)")
-elif config.subset_epochs != config.epochs:
+                    f"epoch{'s' * (config.subset_epochs != 1)} at lr {config.terrain_lr:g} "
+                    "from their fold's Whole model (never trained on their held-out POIs)")
+elif config.subset_epochs != config.epochs or config.terrain_lr != config.lr:
     settings.append(f"terrain rows trained for {config.subset_epochs} "
-                    f"epoch{'s' * (config.subset_epochs != 1)}")
+                    f"epoch{'s' * (config.subset_epochs != 1)} at lr {config.terrain_lr:g}")
 size_px = int(data.arrays["uav"].shape[1]) if config.size_px is None else config.size_px
 caption = (f"Prediction RMSE (normalised labels) from ground (UGV, within "
            f"{config.ugv_max_distance_m:g} m) and aerial (UAV) patches, {config.folds}-fold "

@@ -23,5 +23,6 @@ train:
     subset_epochs: 40
     batch_size: 256             # paper Sec. III-D
     lr: 5.0e-5
+    subset_lr: null             # every row from scratch at the paper's rate
     schedule: constant
     precision: fp32

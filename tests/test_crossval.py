@@ -61,7 +61,8 @@ def make_campaign(px: int = 16, seed: int = 0) -> CrossValData:
 PARAMS = {"seed": 3, "folds": 3, "validation_fraction": 0.2, "ugv_max_distance_m": 5.0,
           "block_m": 2.5, "splits": ["random", "spatial"], "spatial_rows": "whole",
           "networks": "joint", "subset_init": "whole", "epochs": 1, "subset_epochs": 1,
-          "batch_size": 16, "lr": 1e-3, "schedule": "onecycle", "precision": "fp32",
+          "batch_size": 16, "lr": 1e-3, "subset_lr": None, "schedule": "onecycle",
+          "precision": "fp32",
           "augment": True, "size_px": None, "weights_path": None, "save_models": "all"}
 
 
@@ -201,6 +202,23 @@ def test_two_runs_with_one_seed_are_identical(campaign) -> None:
     other = run_crossval(campaign, config(splits=["random"], seed=4), CPU,
                          progress=False).predictions
     assert not np.array_equal(a["prediction"].to_numpy(), other["prediction"].to_numpy())
+
+
+def test_terrain_rows_fine_tune_at_their_own_rate(campaign, tmp_path: Path) -> None:
+    """Adam moves a weight by about the rate per step whatever the gradient: at 1e-12 the
+    terrain row's weights are its Whole model's, at ``lr`` (subset_lr null) they move."""
+    for rate, moves in ((1e-12, False), (None, True)):
+        folder = tmp_path / f"rate-{rate}"
+        folder.mkdir()
+        run_crossval(campaign, config(splits=["random"], subset_lr=rate), CPU,
+                     models_dir=folder, progress=False)
+        whole = load_checkpoint(folder / "whole-random-ugv-joint-fold0.pt").model.state_dict()
+        terrain = load_checkpoint(folder / "gravel-random-ugv-joint-fold0.pt").model.state_dict()
+        moved = max(float((whole[k] - terrain[k]).abs().max()) for k in whole
+                    if k.endswith("weight"))
+        assert (moved > 1e-6) is moves, (rate, moved)
+    with pytest.raises(CrossValError, match="subset_lr must be a positive number"):
+        config(subset_lr=0.0)
 
 
 def test_per_metric_networks_give_one_network_per_view_and_metric(campaign,

@@ -73,6 +73,7 @@ class CrossValConfig:
     subset_epochs: int
     batch_size: int
     lr: float
+    subset_lr: float | None
     schedule: str
     precision: str
     augment: bool
@@ -109,6 +110,17 @@ class CrossValConfig:
                 raise CrossValError(f"train.{key} must be a positive integer, got {value!r}")
         if self.folds < 2:
             raise CrossValError(f"train.folds must be ≥ 2, got {self.folds}")
+        for key in ("lr", "subset_lr"):
+            value = getattr(self, key)
+            if value is None and key == "subset_lr":
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise CrossValError(f"train.{key} must be a positive number, got {value!r}")
+
+    @property
+    def terrain_lr(self) -> float:
+        """The (peak) rate of the terrain rows: ``subset_lr``, or ``lr`` when it is null."""
+        return self.lr if self.subset_lr is None else float(self.subset_lr)
 
     @property
     def networks_metrics(self) -> list[tuple[str, ...]]:
@@ -223,6 +235,7 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
             p for p in paired if terrain_of[p] == experiment.name}
         folds = restrict_folds(whole_folds[experiment.split], members, experiment.key)
         epochs = config.epochs if experiment.name == WHOLE else config.subset_epochs
+        lr = config.lr if experiment.name == WHOLE else config.terrain_lr
         for fold in range(config.folds):
             train_val = training_ids(folds, fold)
             split_rng = np.random.default_rng(_fold_seed(config, experiment, fold, 0))
@@ -254,7 +267,7 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
                         model.load_state_dict(whole_states[start_key])
                     network = "joint" if len(metrics) > 1 else metrics[0]
                     model, fit_history = train_model(
-                        model, train_ds, val_ds, epochs, config.batch_size, config.lr, seed,
+                        model, train_ds, val_ds, epochs, config.batch_size, lr, seed,
                         device, progress=False, precision=config.precision,
                         schedule=config.schedule)
                     images += epochs * (len(train_ds) + len(val_ds)) + len(test_ds)
