@@ -66,6 +66,7 @@ from uavterrain.probe import one_hot, patch_statistics, ridge_rmse
 from uavterrain.scoring import (
     block_bootstrap_improvement,
     constant_errors,
+    error_decomposition,
     paired_errors,
     score_folds,
     spatial_blocks,
@@ -319,6 +320,38 @@ skill = pd.DataFrame(skill).rename(columns={"improvement": "skill"})
 display(skill.round(4))
 
 # %% [markdown]
+# ## What did the network learn? Its error, decomposed
+# Per fold, over the held-out POIs, $\mathrm{MSE} = \mathrm{bias}^2 + \mathrm{var}(\hat y) +
+# \mathrm{var}(y) - 2\,\mathrm{cov}(\hat y, y)$, and the constant's is $\mathrm{bias}^2_c +
+# \mathrm{var}(y)$ (`uavterrain.scoring.error_decomposition`). So the network beats the mean
+# only where the covariance of its predictions with the labels pays for their variance. Under the
+# random split a held-out POI has training neighbours 0.3 m away on the same ground, so whatever
+# the network learned about *that place* still covaries with the label; under the spatial split
+# only what it learned about *that kind of ground* can. The terrain-mean predictor, scored the
+# same way, shows how much the terrain alone carries. Fold means; `excess` > 0: worse than the
+# mean. How much ground the campaign covers decides how hard the spatial question is: with few
+# blocks per site, a held-out block is unlike the rest, and the network has little ground to
+# learn from. The `volume` profile runs this stage unchanged on three times the ground and
+# driving.
+
+# %%
+whole_predictions = result.predictions[result.predictions["experiment"] == "whole"]
+# the terrain mean is fitted on the fold's training POIs, the same for both views: shown once
+by_terrain = whole_predictions[whole_predictions["view"] == "uav"]
+decomposition = pd.concat([
+    error_decomposition(whole_predictions).assign(predictor="ResNet18"),
+    error_decomposition(by_terrain.assign(prediction=by_terrain["terrain_mean"]))
+    .assign(predictor="terrain mean", view="either")], ignore_index=True)
+decomposition["bias2_excess"] = decomposition["bias2"] - decomposition["bias2_constant"]
+decomposition["two_cov"] = 2.0 * decomposition["covariance"]
+parts = ["excess", "bias2_excess", "var_prediction", "two_cov"]
+decomposition_mean = decomposition.groupby(["split", "metric", "predictor", "view"])[
+    parts + ["correlation"]].mean()
+shown = decomposition_mean.copy()
+shown[parts] *= 1e3
+display(shown.round(3).rename(columns={c: f"{c} ×1e3" for c in parts}))
+
+# %% [markdown]
 # ## Learning curves (Whole rows)
 # Validation loss (MSE, normalised labels) per epoch and fold; the marked epoch is the one kept.
 
@@ -343,7 +376,7 @@ written = save_figure(fig, "train_curves")
 # ## Metrics for DVC
 # `results/cv/metrics.json`: per split, row, view and metric the mean and std RMSE and the
 # constant predictor's; the improvements; the bootstrap intervals (UAV against UGV, each view
-# against the constant); the time the stage took.
+# against the constant); the Whole rows' error decomposition (fold means); the time the stage took.
 
 # %%
 def nested(table: pd.DataFrame) -> dict:
@@ -373,6 +406,11 @@ metrics = {
     "skill_over_constant": {f"{r.split}/{r.view}/{r.metric}": {
         "skill": r.skill, "ci_low": r.ci_low, "ci_high": r.ci_high,
         "share_not_better": r.share_not_better} for r in skill.itertuples()},
+    "error_decomposition": {f"{split}/{view}/{metric}": {
+        "correlation": float(r["correlation"]), "excess": float(r["excess"]),
+        "var_prediction": float(r["var_prediction"]), "two_cov": float(r["two_cov"])}
+        for (split, metric, _, view), r in decomposition_mean.xs(
+            "ResNet18", level="predictor", drop_level=False).iterrows()},
     "timing": {"seconds": elapsed, "images": images, "device": device.type},
 }
 (paths.results_dir() / "cv" / "metrics.json").write_text(json.dumps(metrics, indent=2),

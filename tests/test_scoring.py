@@ -12,6 +12,7 @@ from uavterrain.scoring import (
     ScoringError,
     block_bootstrap_improvement,
     constant_errors,
+    error_decomposition,
     paired_errors,
     score_folds,
     spatial_blocks,
@@ -132,6 +133,49 @@ def test_skill_over_the_constant_is_exact_when_the_network_shrinks_every_error()
     assert flat["improvement"] == 0.0 and flat["share_not_better"] == 1.0
     with pytest.raises(ScoringError, match="no predictions"):
         constant_errors(predictions, "whole", "spatial", "m_z", "uav")
+
+
+def test_error_decomposition_adds_up_to_each_folds_mse() -> None:
+    rng = np.random.default_rng(5)
+    rows = make_predictions(rng, n=90)
+    rows = rows.assign(prediction=rows["prediction"] + rng.normal(0.05, 0.1, len(rows)))
+    table = error_decomposition(rows)
+    assert len(table) == 2 * 3  # two views x three folds
+    for _, cell in table.iterrows():
+        held = rows[(rows["view"] == cell["view"]) & (rows["fold"] == cell["fold"])]
+        y, p = held["label"].to_numpy(), held["prediction"].to_numpy()
+        assert cell["mse"] == pytest.approx(np.mean((p - y) ** 2), rel=1e-12)
+        assert cell["covariance"] == pytest.approx(np.cov(p, y, ddof=0)[0, 1], rel=1e-12)
+        assert cell["correlation"] == pytest.approx(np.corrcoef(p, y)[0, 1], rel=1e-12)
+        assert cell["var_prediction"] + cell["bias2"] + cell["var_label"] \
+            - 2 * cell["covariance"] == pytest.approx(cell["mse"], rel=1e-12)
+        assert cell["bias2_constant"] + cell["var_label"] == pytest.approx(
+            np.mean((0.5 - y) ** 2), rel=1e-12)
+
+
+def test_error_decomposition_tells_shrunk_signal_from_uncorrelated_variance() -> None:
+    # p = m + k (y - m) about the label mean m: bias 0, variance k² var, covariance k var,
+    # mse (1 - k)² var; predictions that ignore the labels add exactly their own variance
+    label = np.linspace(0.0, 1.0, 41)
+    var = float(np.var(label))
+    mean = float(label.mean())
+    noise = np.tile([0.1, -0.1], 21)[:41]
+    noise -= noise.mean()
+    noise -= label * (noise @ (label - mean)) / ((label - mean) @ (label - mean))  # ⟂ labels
+    rows = pd.DataFrame({"experiment": "whole", "split": "spatial", "view": "uav",
+                         "metric": "m_z", "fold": 0, "label": label, "constant": mean})
+    shrunk = error_decomposition(rows.assign(prediction=mean + 0.5 * (label - mean))).iloc[0]
+    assert shrunk["bias2"] == pytest.approx(0.0, abs=1e-15)
+    assert shrunk["var_prediction"] == pytest.approx(0.25 * var)
+    assert shrunk["covariance"] == pytest.approx(0.5 * var)
+    assert shrunk["excess"] == pytest.approx(0.25 * var - var)
+    blind = error_decomposition(rows.assign(prediction=mean + noise)).iloc[0]
+    assert abs(blind["covariance"]) < 1e-12
+    assert blind["excess"] == pytest.approx(float(np.mean(noise**2)))
+    assert blind["var_prediction"] + blind["bias2"] == pytest.approx(float(np.mean(noise**2)))
+    drifting = rows.assign(prediction=mean, constant=label)
+    with pytest.raises(ScoringError, match="varies within one fold"):
+        error_decomposition(drifting)
 
 
 def test_unpaired_predictions_are_refused() -> None:

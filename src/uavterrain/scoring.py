@@ -73,6 +73,57 @@ def summarise_folds(fold_scores: pd.DataFrame) -> pd.DataFrame:
     return table.reset_index()
 
 
+def error_decomposition(predictions: pd.DataFrame) -> pd.DataFrame:
+    """Where each fold's squared error comes from, next to the constant predictor's.
+
+    Per (experiment, split, view, metric, fold), over the held-out POIs, with population moments
+    (ddof 0) so that the identities are exact::
+
+        mse          = bias2 + var_prediction + var_label - 2 covariance
+        mse_constant = bias2_constant + var_label
+
+    ``bias2`` is (mean prediction − mean label)², ``bias2_constant`` the same for the training
+    mean (one value per fold), ``covariance`` of prediction and label, ``correlation`` their correlation (NaN for a
+    constant prediction). ``excess = mse − mse_constant``: the network beats the mean exactly
+    when its covariance with the labels pays for its own variance and bias,
+    ``2 covariance > var_prediction + bias2 − bias2_constant``. Predictions that vary from POI to POI
+    without following the labels (``covariance`` ≈ 0) only add their variance.
+
+    >>> rows = pd.DataFrame({"experiment": "whole", "split": "random", "view": "uav",
+    ...                      "metric": "m_z", "fold": 0, "label": [0.0, 1.0, 2.0, 3.0],
+    ...                      "prediction": [1.5, 1.5, 1.5, 1.5], "constant": 1.0})
+    >>> row = error_decomposition(rows).iloc[0]
+    >>> float(row.var_label), float(row.bias2_constant), float(row.mse_constant)
+    (1.25, 0.25, 1.5)
+    >>> float(row.var_prediction), float(row.covariance), float(row.excess)
+    (0.0, 0.0, -0.25)
+    """
+    _require(predictions, CELL + ["fold", "label", "prediction", "constant"], "predictions")
+    keys = CELL + ["fold"]
+
+    def moments(rows: pd.DataFrame) -> pd.Series:
+        y = rows["label"].to_numpy(np.float64)
+        p = rows["prediction"].to_numpy(np.float64)
+        c = rows["constant"].to_numpy(np.float64)
+        if np.ptp(c) > 0:
+            raise ScoringError(f"{rows.name}: the constant predictor varies within one fold")
+        dy, dp = y - y.mean(), p - p.mean()
+        var_y, var_p, cov = float(np.mean(dy**2)), float(np.mean(dp**2)), float(np.mean(dp * dy))
+        corr = cov / np.sqrt(var_p * var_y) if var_p > 0 and var_y > 0 else np.nan
+        return pd.Series({
+            "n": len(y), "mse": float(np.mean((p - y) ** 2)),
+            "mse_constant": float(np.mean((c - y) ** 2)),
+            "bias2": float((p.mean() - y.mean()) ** 2),
+            "bias2_constant": float(np.mean((c - y.mean()) ** 2)),
+            "var_prediction": var_p, "var_label": var_y, "covariance": cov, "correlation": corr})
+
+    table = predictions.groupby(keys, sort=True)[["label", "prediction", "constant"]] \
+        .apply(moments).reset_index()
+    table["n"] = table["n"].astype(int)
+    table["excess"] = table["mse"] - table["mse_constant"]
+    return table
+
+
 def view_improvement(summary: pd.DataFrame, column: str = "rmse_mean") -> pd.DataFrame:
     """``(UGV − UAV) / UGV`` of ``column`` per (experiment, split, metric): positive when the
     aerial view has the lower error (the paper's "% better")."""
