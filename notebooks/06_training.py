@@ -224,10 +224,9 @@ display(decomposition[decomposition["split"] == "random"].round(4))
 
 # %%
 whole = summary[summary["experiment"] == "whole"]
-correlation = (result.predictions[result.predictions["experiment"] == "whole"]
-               .groupby(["split", "view", "metric", "fold"])
-               .apply(lambda g: np.corrcoef(g["prediction"], g["label"])[0, 1])
-               .groupby(["split", "view", "metric"]).mean().rename("corr").reset_index())
+correlation = (error_decomposition(result.predictions[result.predictions["experiment"] == "whole"])
+               .groupby(["split", "view", "metric"])["correlation"].mean().rename("corr")
+               .reset_index())
 whole = whole.merge(correlation, on=["split", "view", "metric"])
 display(whole.pivot_table(index=["metric", "view"], columns="split",
                           values=["rmse_mean", "constant_mean", "terrain_mean",
