@@ -37,6 +37,11 @@
 #   a patch of another fold dropped; the validation share is cut as blocks too.
 # * A terrain row's folds are the Whole folds restricted to that terrain, so all rows share one
 #   partition.
+# * **Every network starts as the constant predictor** (`train.crossval.head_init: mean`): the
+#   head's last layer starts with zero weights and the bias that makes the sigmoid output the
+#   training folds' mean label. The paper does not say how its head was initialised; PyTorch's
+#   default makes the first predictions depend on the input at random, and a short run keeps
+#   part of that spread, which follows no label (measured in the notes of issue 6).
 #
 # What the default profile changes to fit its 7-minute CPU budget is stated in the table's
 # caption; the `paper` profile runs the paper's settings (256 px, batch 256, lr 5e-5, one network
@@ -124,6 +129,9 @@ display(result.timings.groupby(["experiment", "split", "view"])["seconds"].sum()
 settings = []
 if config.networks == "joint":
     settings.append("one network with the three metrics as outputs per view")
+if config.head_init == "mean":
+    settings.append("networks trained from scratch start as the constant predictor (output "
+                    "layer: zero weights, bias at the training mean)")
 if config.spatial_rows == "whole" and "spatial" in config.splits:
     settings.append("the spatial split on the Whole row only")
 if config.subset_init == "whole":

@@ -60,8 +60,8 @@ def make_campaign(px: int = 16, seed: int = 0) -> CrossValData:
 
 PARAMS = {"seed": 3, "folds": 3, "validation_fraction": 0.2, "ugv_max_distance_m": 5.0,
           "block_m": 2.5, "splits": ["random", "spatial"], "spatial_rows": "whole",
-          "networks": "joint", "subset_init": "whole", "epochs": 1, "subset_epochs": 1,
-          "batch_size": 16, "lr": 1e-3, "subset_lr": None, "schedule": "onecycle",
+          "networks": "joint", "subset_init": "whole", "head_init": "mean", "epochs": 1,
+          "subset_epochs": 1, "batch_size": 16, "lr": 1e-3, "subset_lr": None, "schedule": "onecycle",
           "precision": "fp32",
           "augment": True, "size_px": None, "weights_path": None, "save_models": "all"}
 
@@ -219,6 +219,25 @@ def test_terrain_rows_fine_tune_at_their_own_rate(campaign, tmp_path: Path) -> N
         assert (moved > 1e-6) is moves, (rate, moved)
     with pytest.raises(CrossValError, match="subset_lr must be a positive number"):
         config(subset_lr=0.0)
+
+
+def test_networks_start_as_the_constant_predictor(campaign) -> None:
+    """At a rate of 1e-12 training changes nothing, so the predictions are the initial network's:
+    with ``head_init: mean`` they are the constant predictor of each fold's training POIs for
+    every held-out POI; PyTorch's default head gives input-dependent values elsewhere."""
+    for head_init in ("mean", "random"):
+        predictions = run_crossval(campaign, config(splits=["random"], lr=1e-12,
+                                                    head_init=head_init),
+                                   CPU, progress=False).predictions
+        whole = predictions[predictions["experiment"] == "whole"]
+        gap = float((whole["prediction"] - whole["constant"]).abs().max())
+        if head_init == "mean":
+            assert gap < 1e-6
+        else:
+            assert gap > 0.05
+            assert whole.groupby(["fold", "view", "metric"])["prediction"].std().min() > 0
+    with pytest.raises(CrossValError, match="head_init must be one of"):
+        config(head_init="zeros")
 
 
 def test_per_metric_networks_give_one_network_per_view_and_metric(campaign,

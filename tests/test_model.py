@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from torchvision.models import resnet18
@@ -28,6 +29,31 @@ def test_head_has_three_linear_layers() -> None:
     head = TerrainPredictor(outputs=3).backbone.fc
     linear = [m for m in head if isinstance(m, torch.nn.Linear)]
     assert [(m.in_features, m.out_features) for m in linear] == [(512, 256), (256, 64), (64, 3)]
+
+
+@pytest.mark.parametrize("train_mode", [False, True])
+def test_start_at_mean_predicts_the_mean_for_any_input(train_mode: bool) -> None:
+    """logit then sigmoid: the output is the mean whatever the images (and batch statistics)."""
+    torch.manual_seed(0)
+    model = TerrainPredictor(outputs=3)
+    mean = np.array([0.05, 0.5, 0.93])
+    model.start_at_mean(mean)
+    model.train(train_mode)
+    images = torch.randn(5, 3, 64, 64) * 3
+    with torch.no_grad():
+        out = model(images).numpy()
+    np.testing.assert_allclose(out, np.broadcast_to(mean, (5, 3)), atol=1e-6)
+    before = TerrainPredictor(outputs=3).eval()
+    with torch.no_grad():
+        assert float(before(images).std(0).min()) > 0  # the default head depends on the input
+
+
+def test_start_at_mean_refuses_means_the_sigmoid_cannot_reach() -> None:
+    model = TerrainPredictor(outputs=2)
+    with pytest.raises(ModelError, match="strictly inside"):
+        model.start_at_mean(np.array([0.0, 0.5]))
+    with pytest.raises(ModelError, match="one mean per output"):
+        model.start_at_mean(np.array([0.5]))
 
 
 def test_missing_weights_file_gives_clear_error(tmp_path: Path) -> None:

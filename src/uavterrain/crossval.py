@@ -69,6 +69,7 @@ class CrossValConfig:
     spatial_rows: str
     networks: str
     subset_init: str
+    head_init: str
     epochs: int
     subset_epochs: int
     batch_size: int
@@ -96,7 +97,8 @@ class CrossValConfig:
 
     def check(self) -> None:
         choices = {"spatial_rows": ("whole", "all"), "networks": ("joint", "per_metric"),
-                   "subset_init": ("scratch", "whole"), "save_models": ("none", "whole", "all")}
+                   "subset_init": ("scratch", "whole"), "head_init": ("mean", "random"),
+                   "save_models": ("none", "whole", "all")}
         for key, options in choices.items():
             if getattr(self, key) not in options:
                 raise CrossValError(f"train.{key} must be one of {options}, "
@@ -260,11 +262,14 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
                     torch.manual_seed(seed)  # the initial weights, whatever ran before
                     model = TerrainPredictor(outputs=len(metrics), weights_path=config.weights_path)
                     start_key = (experiment.split, view, fold, metrics)
+                    constant = constant_prediction(scaler, data.labels, train_val)
                     if experiment.name != WHOLE and config.subset_init == "whole":
                         if start_key not in whole_states:
                             raise CrossValError(f"{experiment.key}: no whole model of fold {fold} "
                                                 f"({view}) to start from")
                         model.load_state_dict(whole_states[start_key])
+                    elif config.head_init == "mean":
+                        model.start_at_mean(constant)
                     network = "joint" if len(metrics) > 1 else metrics[0]
                     model, fit_history = train_model(
                         model, train_ds, val_ds, epochs, config.batch_size, lr, seed,
@@ -275,7 +280,6 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
                         whole_states[start_key] = {k: v.detach().cpu().clone()
                                                    for k, v in model.state_dict().items()}
                     predicted = predict(model, test_ds, device, precision=config.precision)
-                    constant = constant_prediction(scaler, data.labels, train_val)
                     by_terrain = terrain_mean_prediction(scaler, data.labels, train_val,
                                                          terrain_of)
                     rows.append(_prediction_rows(experiment, fold, view, metrics, test_ds,

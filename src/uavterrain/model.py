@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 from torchvision.models import resnet18
@@ -84,3 +85,30 @@ class TerrainPredictor(nn.Module):
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return torch.sigmoid(self.backbone(images))
+
+    def start_at_mean(self, mean: np.ndarray) -> None:
+        """Make the network predict ``mean`` ``(outputs,)`` (normalised labels, each in (0, 1))
+        for every input: the head's last layer gets zero weights and the bias logit(mean).
+
+        Training then starts from the constant predictor it is scored against. With PyTorch's
+        default initialisation the first predictions spread around 0.5 whatever the label mean;
+        a short training run (the default profile's 2 epochs, about 90 steps) does not undo all
+        of that spread, and what is left is variance that follows no label. While the last
+        layer's weights are zero the backbone gets no gradient: the first steps fit the head.
+
+        >>> model = TerrainPredictor(outputs=2)
+        >>> model.start_at_mean(np.array([0.25, 0.6]))
+        >>> model.eval()(torch.rand(3, 3, 32, 32)).detach().double().numpy().round(6).tolist()
+        [[0.25, 0.6], [0.25, 0.6], [0.25, 0.6]]
+        """
+        mean = np.asarray(mean, dtype=np.float64)
+        if mean.shape != (self.outputs,):
+            raise ModelError(f"start_at_mean needs one mean per output ({self.outputs}), "
+                             f"got shape {mean.shape}")
+        if not np.all((mean > 0) & (mean < 1)):
+            raise ModelError(f"start_at_mean needs means strictly inside (0, 1) (the sigmoid's "
+                             f"range), got {mean.tolist()}")
+        last = self.backbone.fc[-1]
+        with torch.no_grad():
+            last.weight.zero_()
+            last.bias.copy_(torch.from_numpy(np.log(mean / (1.0 - mean))).to(last.bias.dtype))
