@@ -37,11 +37,12 @@
 #   a patch of another fold dropped; the validation share is cut as blocks too.
 # * A terrain row's folds are the Whole folds restricted to that terrain, so all rows share one
 #   partition.
-# * **Every network starts as the constant predictor** (`train.crossval.head_init: mean`): the
-#   head's last layer starts with zero weights and the bias that makes the sigmoid output the
-#   training folds' mean label. The paper does not say how its head was initialised; PyTorch's
-#   default makes the first predictions depend on the input at random, and a short run keeps
-#   part of that spread, which follows no label (measured in the notes of issue 6).
+# * **The head's start** (`train.crossval.head_init`). With `mean` (default profile) a network
+#   trained from scratch starts as the constant predictor: the head's last layer has zero weights
+#   and the bias that makes the sigmoid output the training folds' mean label. PyTorch's default
+#   (`random`, the `paper` profile: the paper names no other) makes the first predictions depend
+#   on the input at random, and a short run keeps part of that spread, which follows no label;
+#   on longer training the start at the mean cost skill (measured in the notes of issue 6).
 #
 # What the default profile changes to fit its 7-minute CPU budget is stated in the table's
 # caption; the `paper` profile runs the paper's settings (256 px, batch 256, lr 5e-5, one network

@@ -19,6 +19,8 @@ train:
     spatial_rows: all
     networks: per_metric
     subset_init: scratch
+    head_init: random           # PyTorch's default head: the paper names no other, and on the
+                                # volume profile's longer training the start at the mean cost skill
     epochs: 40                  # the paper does not say; validation selects the checkpoint
     subset_epochs: 40
     batch_size: 256             # paper Sec. III-D
