@@ -168,7 +168,7 @@ train:
     spatial_rows: whole         # rows run in the spatial mode: whole | all (paper)
     networks: joint             # joint: one net per view, three outputs | per_metric (paper)
     subset_init: whole          # terrain rows start from their fold's Whole model | scratch (paper)
-    head_init: mean             # mean: every network starts as the constant predictor | random
+    head_init: mean             # mean: nets trained from scratch start as the constant | random
     epochs: 2                   # Whole rows; the 7-minute CPU budget of the stage
     subset_epochs: 1            # terrain rows
     batch_size: 32
