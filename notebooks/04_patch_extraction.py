@@ -178,5 +178,5 @@ by_bin = ugv.groupby(pd.cut(ugv["distance_m"], bins), observed=False).agg(
 display(by_bin.round(2))
 
 # %%
-timing = ", ".join(f"{s} {e['seconds']:.1f}" for s, e in summary["sessions"].items())
+timing = ", ".join(f"{s} {t:.1f}" for s, t in result.seconds.items())
 print(f"POIs: {len(pois)}; views: {summary['views']}; seconds per session: {timing}")

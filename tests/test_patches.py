@@ -9,6 +9,7 @@ frames of a robot at known poses, with the simulator's gimbal tilt.
 
 from __future__ import annotations
 
+import json
 import math
 
 import cv2
@@ -504,6 +505,11 @@ def test_stage_writes_pois_and_patches(stage_run, stage_inputs) -> None:
     assert summary["ugv"]["frames_used"] == summary["ugv"]["frames_total"]
     assert summary["uav"]["frames_used"] >= 0.8 * summary["uav"]["frames_total"] - 3
     assert 0.90 < summary["uav"]["paper_vs_corrected"]["gsd_ratio_median"] < 0.93
+    # the time taken is reported, but not written where DVC would hash it
+    assert stage_run.seconds["flat"] > 0
+    written = json.loads((where["patches"] / "summary.json").read_text())
+    assert "seconds" not in written["sessions"]["flat"]
+    assert written["sessions"]["flat"]["pois"] == summary["pois"]
 
 
 def test_stage_geometry_end_to_end(stage_run, stage_inputs) -> None:

@@ -205,6 +205,8 @@ def test_rendered_session_offset_is_recovered_within_30_ms(rendered_campaign) ->
     assert doc["convention"].startswith("t_robot = t_drone + offset_s")
     assert entry["frames_total"] == gravel.frames_total and entry["stderr_s"] < 0.03
     assert entry["residual_m"] < 0.1
+    # the time taken stays on the result: in the file, DVC would see a new output every run
+    assert gravel.seconds > 0 and "seconds" not in entry
     # missing video: reported as failed, with the reason, no number
     assert results["no_video"].status == "failed"
     assert "no drone video" in results["no_video"].reason

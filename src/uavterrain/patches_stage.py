@@ -16,7 +16,7 @@ import os
 import tempfile
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +65,8 @@ class StageResult:
     pois: pd.DataFrame
     index: pd.DataFrame
     summary: dict[str, Any]
+    #: wall-clock seconds per session; kept out of the written summary, whose hash DVC tracks
+    seconds: dict[str, float] = field(default_factory=dict)
 
 
 def read_extrinsics(path: Path) -> np.ndarray:
@@ -193,6 +195,7 @@ def extract_patches(section: Mapping[str, Any], marker: Mapping[str, Any], *,
     pois = pd.concat(tables, ignore_index=True)
     store = PatchStore(config.patch.size_px)
     summary: dict[str, Any] = {"sessions": {}}
+    seconds: dict[str, float] = {}
     for source in tqdm(sources, desc="patches", unit="session", disable=not progress):
         started = time.perf_counter()
         own = pois[pois["session"] == source.name]
@@ -201,7 +204,7 @@ def extract_patches(section: Mapping[str, Any], marker: Mapping[str, Any], *,
         entry["ugv"] = _session_ugv(source, stage, config, tracks[source.name], own, T_base_cam,
                                     store)
         entry["uav"] = _session_uav(source, stage, config, tracks[source.name], own, store)
-        entry["seconds"] = round(time.perf_counter() - started, 2)
+        seconds[source.name] = round(time.perf_counter() - started, 2)
         summary["sessions"][source.name] = entry
     summary["views"] = {v: store.count(v) for v in ("ugv", "uav")}
     summary["patch"] = {"size_m": config.patch.size_m, "size_px": config.patch.size_px,
@@ -209,7 +212,7 @@ def extract_patches(section: Mapping[str, Any], marker: Mapping[str, Any], *,
     store.write(stage.patches, summary)
     # written last: a failed run leaves no POI table that the patches do not match
     _write_parquet(pois, stage.pois)
-    return StageResult(pois, store.index(), summary)
+    return StageResult(pois, store.index(), summary, seconds)
 
 
 def _write_parquet(table: pd.DataFrame, path: Path) -> None:

@@ -34,6 +34,8 @@ def save_figure(fig, name: str, root: Path | None = None) -> list[Path]:
     written = []
     for suffix in (".png", ".pdf"):
         target = folder / f"{name}{suffix}"
-        fig.savefig(target)
+        # a PDF stamps its creation time by default: the same figure would get a new DVC hash
+        # on every run
+        fig.savefig(target, metadata={"CreationDate": None} if suffix == ".pdf" else None)
         written.append(target)
     return written

@@ -804,8 +804,9 @@ class SessionSync:
                              for c, (x, se) in e.alone_s.items()},
                 "channels_dropped": dict(e.dropped) or None,
             }
-        return entry | {"fps": self.fps, "seconds": round(self.seconds, 2), "method": METHOD,
-                        "reason": self.reason}
+        # no wall-clock time here: it would give the same estimate a new DVC hash on every run
+        # and re-run every stage downstream (``seconds`` stays on this object for the notebook)
+        return entry | {"fps": self.fps, "method": METHOD, "reason": self.reason}
 
 
 def read_robot_motion(interim_dir: Path, session: str) -> RobotMotion:

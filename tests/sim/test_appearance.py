@@ -181,3 +181,15 @@ def test_daylight_refuses_a_sun_below_the_horizon() -> None:
     assert light.sky_irradiance == Lighting().sky_irradiance
     with pytest.raises(SolarError, match="sun is -"):
         daylight(1693400000.0 + 12 * 3600, 47.32, -71.15)   # 00:53 local time
+
+
+def test_a_prepared_worlds_irradiance_gives_the_same_contrast() -> None:
+    from uavterrain.sim.renderer import prepare_world
+
+    lighting = Lighting(sun_elevation_deg=40.0, sun_azimuth_deg=0.0)
+    world = corrugated_world(0.003, 0.3)
+    rw = prepare_world(world, lighting)
+    assert appearance_contrast(world, lighting, (0.05, 2.0), irradiance=rw.irradiance) == \
+        appearance_contrast(world, lighting, (0.05, 2.0))
+    with pytest.raises(AppearanceError, match="shape"):
+        appearance_contrast(world, lighting, (0.05, 2.0), irradiance=rw.irradiance[1:])

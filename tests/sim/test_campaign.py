@@ -158,3 +158,22 @@ def test_each_session_records_the_sun_of_its_clock_and_place(campaign: Path) -> 
     assert truth["sun"]["elevation_deg"] == pytest.approx(np.degrees(np.arcsin(sun[2])), abs=0.01)
     assert truth["appearance_contrast"] and all(
         0.0 <= row["shading_share"] <= 1.0 for row in truth["appearance_contrast"])
+
+
+def test_recording_the_calibration_and_campus_beside_the_sites_writes_the_same_files(
+        campaign: Path, tmp_path: Path) -> None:
+    """The fixture records them in a second process; in line, every file must be the same."""
+    inline = tmp_path / "inline"
+    records, campus = record_campaign(_smoke(["trails"]), inline / "raw", inline / "truth",
+                                      progress=False, side_process=False)
+    assert [r.site for r in records] == ["trails"] and campus.site == "campus"
+    for tree in ("raw", "truth"):
+        files = sorted(p.relative_to(campaign / tree) for p in (campaign / tree).rglob("*")
+                       if p.is_file())
+        assert any(f.parts[0] == "calibration" for f in files)
+        assert any(f.parts[0] == "campus" for f in files)
+        assert files == sorted(p.relative_to(inline / tree) for p in (inline / tree).rglob("*")
+                               if p.is_file())
+        for f in files:
+            if f.parts[0] in ("calibration", "campus"):
+                assert (campaign / tree / f).read_bytes() == (inline / tree / f).read_bytes(), f

@@ -43,3 +43,23 @@ def test_measured_visibility_follows_beer_lambert_and_falls_with_distance() -> N
     assert nadir["visible_fraction"] == pytest.approx(np.exp(-0.5 * 2.0), rel=0.15)
     # from 2 m on the ground camera sees far less ground than the drone
     assert np.all(curve["visible_fraction"].iloc[2:] < 0.5 * nadir["visible_fraction"])
+
+
+def test_a_sparse_sample_traces_the_same_rays_as_every_nth_pixel_of_the_full_frame() -> None:
+    from uavterrain.sim.renderer import HitKind, render_hits
+
+    w = uniform_canopy()
+    rw, rw_bare = prepare_pair(w)
+    T_zed = cam.camera_pose(cam.body_pose((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                            cam.mount_transform((0.0, 0.0, 0.8), (0.0, 0.1, 0.0)))
+    camera = cam.zed_x_left(4)
+    full_real = render_hits(rw, camera, T_zed, max_subsamples=1)
+    full_bare = render_hits(rw_bare, camera, T_zed, max_subsamples=1)
+    ground = full_bare.kind[::3, ::3] == HitKind.GROUND
+    expected_points = full_bare.point_m[::3, ::3][ground]
+    sample = sample_visibility(rw, rw_bare, camera, T_zed, pixel_step=3)
+    assert len(sample.distance_m) == ground.sum() > 1000
+    np.testing.assert_allclose(sample.distance_m,
+                               np.hypot(*(expected_points[:, :2] - T_zed[:2, 3]).T), atol=1e-3)
+    seen = full_real.kind[::3, ::3][ground] == HitKind.GROUND
+    assert np.mean(sample.visible == seen) > 0.99

@@ -6,6 +6,8 @@ canopy, a box), so each expected value follows from the pinhole model, Beer-Lamb
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -494,3 +496,49 @@ def test_paper_scale_frames_render_with_the_full_sensors() -> None:
     zed = cam.zed_x_left(1)
     T_zed = cam.camera_pose(T_base, cam.mount_transform(cam.ZED_X_MOUNT_XYZ_M))
     assert rnd.render(rw, zed, T_zed, scene).shape == (1200, 1920, 3)
+
+
+def test_with_albedo_bakes_what_a_fresh_preparation_bakes() -> None:
+    """A board printed into the albedo: re-baking only the radiance gives the same pyramid, bit
+    for bit, as preparing the painted world from scratch, and so the same frame."""
+    lighting = rnd.Lighting(sun_elevation_deg=35.0, sun_azimuth_deg=60.0)
+    world = canopy_world(4.0, 0.4, 2.0, seed=5)
+    world.height_m[:] = (0.02 * np.sin(grid_x(world) / 0.3)).astype(np.float32)
+    painted = replace(world, albedo=world.albedo.copy())
+    painted.albedo[40:90, 60:120] = 0.8
+    fresh = rnd.prepare_world(painted, lighting)
+    rebaked = rnd.prepare_world(world, lighting).with_albedo(painted)
+    assert rebaked.world is painted
+    np.testing.assert_array_equal(rebaked.irradiance, fresh.irradiance)
+    for a, b in zip(rebaked.radiance_pyramid, fresh.radiance_pyramid, strict=True):
+        np.testing.assert_array_equal(a, b)
+    T = cam.nadir_pose((1.0, 1.0, 3.0), 0.0)
+    scene = rnd.Scene(lighting=lighting)
+    np.testing.assert_array_equal(rnd.render(rebaked, cam.mavic_3e(8), T, scene, seed=1),
+                                  rnd.render(fresh, cam.mavic_3e(8), T, scene, seed=1))
+
+
+def test_with_albedo_refuses_a_world_with_other_geometry() -> None:
+    world = canopy_world(4.0, 0.4, 2.0, seed=5)
+    rw = rnd.prepare_world(world)
+    raised = replace(world, height_m=world.height_m + np.float32(0.1))
+    with pytest.raises(rnd.RendererError, match="height_m"):
+        rw.with_albedo(raised)
+    with pytest.raises(rnd.RendererError, match="raster"):
+        rw.with_albedo(replace(world, origin_xy_m=(5.0, 5.0)))
+
+
+@pytest.mark.parametrize("step", [2, 3])
+def test_every_nth_pixel_projects_a_point_to_a_step_th_of_its_pixel(step: int) -> None:
+    camera = cam.zed_x_left(4)
+    sparse = cam.every_nth_pixel(camera, step)
+    assert (sparse.width, sparse.height) == (-(-480 // step), -(-300 // step))
+    points = np.array([[0.3, -0.2, 2.0], [-1.0, 0.4, 5.0], [0.0, 0.0, 1.0]])  # optical frame
+    full = (camera.K @ points.T).T
+    thin = (sparse.K @ points.T).T
+    np.testing.assert_allclose(thin[:, :2] / thin[:, 2:], full[:, :2] / full[:, 2:] / step,
+                               rtol=1e-12)
+    # pixel 0 of the sparse grid is pixel 0 of the full one, pixel 1 is pixel `step`
+    assert sparse.K[0, 2] * step == pytest.approx(camera.K[0, 2])
+    with pytest.raises(cam.CameraError):
+        cam.every_nth_pixel(camera, 0)

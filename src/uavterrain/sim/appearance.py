@@ -71,14 +71,16 @@ def _band_log(values: np.ndarray, resolution_m: float, band_m: tuple[float, floa
 
 
 def appearance_contrast(world: World, lighting: Lighting | None = None,
-                        band_m: tuple[float, float] = RELIEF_BAND_M) -> list[dict[str, Any]]:
+                        band_m: tuple[float, float] = RELIEF_BAND_M,
+                        irradiance: np.ndarray | None = None) -> list[dict[str, Any]]:
     """Rows ``material, area_share, shading_std, albedo_std, shading_share`` of the open ground.
 
     Open ground: no canopy over the cell (under leaves the camera mostly sees leaves), and half
     a long wavelength away from another material (a border is a colour step). Standard
     deviations are of natural logs (≈ relative contrast), band-passed with :func:`band_log_std`
     over the whole raster, then taken over the material's cells. ``lighting``: the renderer's
-    default daylight when None.
+    default daylight when None. ``irradiance``: the (H, W) :func:`ground_irradiance` of
+    ``world`` under ``lighting`` when already computed (a prepared world keeps it).
     """
     lighting = Lighting() if lighting is None else lighting
     open_ground = np.asarray(world.canopy_height_m) <= 0
@@ -88,7 +90,12 @@ def appearance_contrast(world: World, lighting: Lighting | None = None,
     if band_m[0] < 2 * res:
         raise AppearanceError(f"{world.site}: band {band_m} m starts below two raster cells "
                               f"({res} m)")
-    shading = _band_log(ground_irradiance(world, lighting), res, band_m)
+    if irradiance is None:
+        irradiance = ground_irradiance(world, lighting)
+    elif np.shape(irradiance) != world.shape:
+        raise AppearanceError(f"{world.site}: irradiance of shape {np.shape(irradiance)} for a "
+                              f"world of shape {world.shape}")
+    shading = _band_log(irradiance, res, band_m)
     albedo = _band_log(np.asarray(world.albedo, dtype=np.float32).mean(axis=-1), res, band_m)
     rows = []
     material = np.asarray(world.material)

@@ -278,8 +278,10 @@ def record_calibration(folder: Path, scale: int, mount: GroundCameraMount, rng: 
     for stale in (folder / "images").glob("capture_*.png"):
         stale.unlink()  # a rerun with fewer placements must not leave unlisted frames behind
     captures, truth_placements = [], []
+    bare = prepare_world(area)
     for k, placement in enumerate(placements):
-        rw = prepare_world(paint_board(area, board, placement))
+        # the board changes only the albedo: geometry and light are baked once for all captures
+        rw = bare.with_albedo(paint_board(area, board, placement))
         # base_link is the world frame: the robot stands level at the origin
         radiance = render_frame(rw, camera, T_base_cam, np.eye(4), seed=k)
         image, _ = apply_sensor(radiance, rng, sensor)

@@ -71,6 +71,23 @@ def pinhole_camera(name: str, width_px: int, height_px: int, focal_px: float,
                          scale_intrinsics(K, scale), name)
 
 
+def every_nth_pixel(camera: PinholeCamera, step: int) -> PinholeCamera:
+    """The pinhole whose pixel ``(u, v)`` is pixel ``(step·u, step·v)`` of ``camera``: the same
+    rays through a sparser grid, ``ceil(width / step) x ceil(height / step)`` pixels, with
+    ``(3, 3)`` intrinsics ``diag(1/step, 1/step, 1) @ K``.
+
+    >>> every_nth_pixel(zed_x_left(4), 3).K[0].round(3).tolist()
+    [61.8, 0.0, 79.833]
+    """
+    if isinstance(step, bool) or not isinstance(step, int) or step < 1:
+        raise CameraError(f"{camera.name}: step must be a positive integer, got {step!r}")
+    if step == 1:
+        return camera
+    K = np.diag([1.0 / step, 1.0 / step, 1.0]) @ camera.K
+    return PinholeCamera(-(-camera.width // step), -(-camera.height // step), K,
+                         f"{camera.name}/{step}")
+
+
 def zed_x_left(scale: float = 1) -> PinholeCamera:
     """The robot's ZED X left camera: 1920 x 1200 / s, f = 741.6 / s px (104.6° x 77.9°)."""
     return pinhole_camera("zed_x_left", 1920, 1200, 741.6, scale)

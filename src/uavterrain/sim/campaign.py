@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import json
 import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
@@ -42,6 +45,8 @@ SESSION_SPACING_S = 3600.0
 #: recipe stored beside them (``build_site_world(site, WorldConfig, site_streams(seed, site)[0])``)
 TRUTH_RESOLUTION_M = 0.05
 CALIBRATION_MAX_SCALE = 4
+#: renderer threads of the process that records the calibration and the campus beside the sites
+SIDE_THREADS = 1
 #: the campus lies this far north of the first forest site (its own ENU origin)
 CAMPUS_NORTH_M = 2000.0
 
@@ -137,7 +142,8 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
     write_flight_truth(truth_dir / session, flight)
     add_truth_items(truth_dir, session, {
         # measured here, on the full-resolution world the cameras saw (the truth is decimated)
-        "appearance_contrast": appearance_contrast(world, rw.lighting),
+        "appearance_contrast": appearance_contrast(world, rw.lighting,
+                                                   irradiance=rw.irradiance),
         "sun": {"elevation_deg": round(lighting.sun_elevation_deg, 3),
                 "azimuth_enu_deg": round(lighting.sun_azimuth_deg, 3)},
         "drone_clock_offset_s": flight.clock_offset_s,
@@ -160,8 +166,14 @@ def write_flight_truth(folder: Path, flight: DroneTrajectory) -> None:
 
 
 def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
-                    progress: bool = True) -> tuple[list[SessionRecord], World]:
+                    progress: bool = True, side_process: bool = True,
+                    ) -> tuple[list[SessionRecord], World]:
     """Record every configured site and build the campus world; return them for the notebook.
+
+    With ``side_process`` the calibration captures and the campus survey are recorded by a
+    second process while the sites are; the files are the same either way. That process is
+    spawned, so a script calling this needs the usual ``if __name__ == "__main__":`` guard (a
+    notebook or pytest does not).
 
     Parameters are validated first (:class:`~uavterrain.sim.config.SimConfigError`; a session
     clock at night: :class:`~uavterrain.sim.solar.SolarError`), before any file is written.
@@ -174,13 +186,33 @@ def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
     truth_dir.mkdir(parents=True, exist_ok=True)
     write_truth_readme(truth_dir)
     mount = GroundCameraMount()
-    records = []
-    for site in tqdm(config.sites, desc="sites", disable=not progress):
-        records.append(record_site(config, site, FOREST_SITES.index(site), raw_dir, truth_dir, mount))
+    # the calibration captures and the campus survey share nothing with the sites (own folders,
+    # own random streams), so a second process records them meanwhile: the sites keep both
+    # cores busy only while they render, and the bytes written do not depend on the timing
+    if not side_process:
+        records = [record_site(config, site, FOREST_SITES.index(site), raw_dir, truth_dir, mount)
+                   for site in tqdm(config.sites, desc="sites", disable=not progress)]
+        return records, record_fixed_captures(params, raw_dir, truth_dir)
+    with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+        fixed = pool.submit(record_fixed_captures, params, raw_dir, truth_dir, SIDE_THREADS)
+        records = [record_site(config, site, FOREST_SITES.index(site), raw_dir, truth_dir, mount)
+                   for site in tqdm(config.sites, desc="sites", disable=not progress)]
+        return records, fixed.result()
+
+
+def record_fixed_captures(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
+                          render_threads: int | None = None) -> World:
+    """The chessboard captures (``raw_dir/calibration``) and the campus survey
+    (``raw_dir/campus``) with their sim truth; return the campus world. ``render_threads``
+    limits the renderer's threads (it runs beside the sites)."""
+    if render_threads is not None:
+        numba.set_num_threads(min(render_threads, numba.config.NUMBA_NUM_THREADS))
+    config = SimConfig.from_params(params)
+    raw_dir, truth_dir = Path(raw_dir), Path(truth_dir)
     # the chessboard's corners need at least the default resolution to be found, so a coarser
     # profile calibrates at scale 4 (its camera_info says so; extrinsics do not depend on it)
-    record_calibration(raw_dir / "calibration", min(config.scale, CALIBRATION_MAX_SCALE), mount,
-                       calibration_stream(config.seed), truth_dir=truth_dir)
+    record_calibration(raw_dir / "calibration", min(config.scale, CALIBRATION_MAX_SCALE),
+                       GroundCameraMount(), calibration_stream(config.seed), truth_dir=truth_dir)
     campus_rng = site_streams(config.seed, "campus", count=1)[0]
     campus = build_campus_world(config.campus_size_m, config.campus_resolution_m, campus_rng)
     step = max(1, int(round(TRUTH_RESOLUTION_M / config.campus_resolution_m)))
@@ -193,7 +225,7 @@ def record_campaign(params: dict[str, Any], raw_dir: Path, truth_dir: Path,
     (truth_dir / "campus" / "truth.json").write_text(json.dumps(
         {"enu_origin": list(campus_origin), "note": "campus world at 5 cm and the survey's true "
          "camera poses; not a session"}, indent=2), encoding="utf-8")
-    return records, campus
+    return campus
 
 
 def summarise(records: list[SessionRecord]) -> pd.DataFrame:

@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pandas as pd
 
-from uavterrain.sim.camera import PinholeCamera
+from uavterrain.sim.camera import PinholeCamera, every_nth_pixel
 from uavterrain.sim.renderer import HitKind, RenderWorld, Scene, prepare_world, render_hits
 from uavterrain.sim.world import World
 
@@ -61,12 +61,12 @@ def canopy_optical_depth(world: World, eye_m: np.ndarray, targets_m: np.ndarray,
 def sample_visibility(rw: RenderWorld, rw_bare: RenderWorld, camera: PinholeCamera,
                       T_world_cam: np.ndarray, scene: Scene = Scene(),
                       pixel_step: int = 3) -> OcclusionSample:
-    """Visibility of the canopy-free ground points of every ``pixel_step``-th pixel of a frame."""
-    real = render_hits(rw, camera, T_world_cam, scene, max_subsamples=1)
-    bare = render_hits(rw_bare, camera, T_world_cam, scene, max_subsamples=1)
-    keep = np.zeros(bare.kind.shape, bool)
-    keep[::pixel_step, ::pixel_step] = True
-    ground = keep & (bare.kind == HitKind.GROUND)
+    """Visibility of the canopy-free ground points of every ``pixel_step``-th pixel of a frame
+    (along rows and columns; only those pixels' centre rays are traced)."""
+    sparse = every_nth_pixel(camera, pixel_step)
+    real = render_hits(rw, sparse, T_world_cam, scene, max_subsamples=1)
+    bare = render_hits(rw_bare, sparse, T_world_cam, scene, max_subsamples=1)
+    ground = bare.kind == HitKind.GROUND
     target = bare.point_m[ground].astype(np.float64)
     hit = real.point_m[ground].astype(np.float64)
     same = (real.kind[ground] == HitKind.GROUND) & (np.linalg.norm(hit - target, axis=1) < SAME_POINT_M)

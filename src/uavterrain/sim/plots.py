@@ -31,9 +31,14 @@ def overview_image(world: World, max_pixels: int = 700) -> np.ndarray:
 def _draw_path(ax, record: SessionRecord) -> None:
     truth = record.proprioception.truth
     points = np.column_stack([truth.x_m, truth.y_m])
-    segments = np.stack([points[:-1], points[1:]], axis=1)
-    colours = [SEGMENT_COLORS.get(s, "#999999") for s in truth.segment[:-1]]
-    ax.add_collection(LineCollection(segments, colors=colours, linewidths=1.0))
+    # one polyline per run of one segment kind, not one line per sample: a PDF viewer then draws
+    # tens of paths rather than tens of thousands (each run ends on the next run's first point)
+    kind = np.asarray(truth.segment[:-1])
+    starts = np.flatnonzero(np.r_[True, kind[1:] != kind[:-1]])
+    ends = np.r_[starts[1:], len(kind)]
+    runs = [points[a:b + 1] for a, b in zip(starts, ends)]
+    colours = [SEGMENT_COLORS.get(kind[a], "#999999") for a in starts]
+    ax.add_collection(LineCollection(runs, colors=colours, linewidths=1.0))
 
 
 def plot_sites(records: list[SessionRecord], campus: World | None = None) -> Figure:

@@ -22,7 +22,7 @@ Pixels whose footprint is wider than a leaf voxel, or that meet a body, are supe
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
 import cv2
@@ -233,8 +233,12 @@ def ground_irradiance(world: World, lighting: Lighting) -> np.ndarray:
     return light.astype(np.float32)
 
 
-def _ground_radiance(world: World, lighting: Lighting) -> np.ndarray:
-    return world.albedo.astype(np.float32) * ground_irradiance(world, lighting)[..., None]
+def _ground_radiance(albedo: np.ndarray, irradiance: np.ndarray) -> np.ndarray:
+    return albedo.astype(np.float32) * irradiance[..., None]
+
+
+#: the layers :func:`prepare_world` bakes besides the albedo
+GEOMETRY_LAYERS = ("height_m", "canopy_height_m", "leaf_area_density", "canopy_albedo")
 
 
 @dataclass
@@ -261,6 +265,25 @@ class RenderWorld:
     radiance_pyramid: tuple[np.ndarray, ...]
     z_range_m: tuple[float, float]
     leaf_voxel_m: float
+    #: (H, W) float32 :func:`ground_irradiance` of ``world`` under ``lighting``, kept so that
+    #: measurements of the rendered contrast and :meth:`with_albedo` need not recompute it
+    irradiance: np.ndarray
+
+    def with_albedo(self, world: World) -> RenderWorld:
+        """This preparation for ``world``, a copy of :attr:`world` that differs only in its
+        ground albedo (a chessboard printed on the calibration area): only the radiance pyramid
+        is rebuilt; geometry, canopy and irradiance are shared."""
+        old = self.world
+        for name in GEOMETRY_LAYERS:
+            a, b = getattr(old, name), getattr(world, name)
+            if a is not b and not np.array_equal(a, b):
+                raise RendererError(f"{world.site}: with_albedo needs the same {name} as the "
+                                    "prepared world; prepare the changed world anew")
+        if ((world.resolution_m, tuple(world.origin_xy_m), world.leaf_voxel_m)
+                != (old.resolution_m, tuple(old.origin_xy_m), old.leaf_voxel_m)):
+            raise RendererError(f"{world.site}: with_albedo needs the prepared world's raster")
+        return replace(self, world=world, radiance_pyramid=_filter_pyramid(
+            _ground_radiance(world.albedo, self.irradiance)))
 
 
 def prepare_world(world: World, lighting: Lighting = Lighting()) -> RenderWorld:
@@ -287,13 +310,14 @@ def prepare_world(world: World, lighting: Lighting = Lighting()) -> RenderWorld:
     top_levels, off, nh, nw = _max_pyramid(top0)
     ground_levels = _max_pyramid(ground0)[0]
     leafy_levels = (_max_pyramid(leafy_cells.astype(np.float32))[0] > 0).astype(np.uint8)
+    irradiance = ground_irradiance(world, lighting)
     return RenderWorld(
         world=world, lighting=lighting, height=h, canopy_top=ctop, leaf_probability=leafp,
         leaf_area_density=lad, canopy_albedo=np.ascontiguousarray(world.canopy_albedo, np.float32),
         top_levels=top_levels, ground_levels=ground_levels, leafy_levels=leafy_levels,
         level_layout=(off, nh, nw),
-        radiance_pyramid=_filter_pyramid(_ground_radiance(world, lighting)),
-        z_range_m=(float(h.min()), float(top0.max())), leaf_voxel_m=e)
+        radiance_pyramid=_filter_pyramid(_ground_radiance(world.albedo, irradiance)),
+        z_range_m=(float(h.min()), float(top0.max())), leaf_voxel_m=e, irradiance=irradiance)
 
 
 # -- rendering ---------------------------------------------------------------------------------
