@@ -191,6 +191,8 @@ stages:
       - reports/06_training.ipynb
       - figures/train_curves.png
       - figures/train_curves.pdf
+      - figures/train_fold_draws.png
+      - figures/train_fold_draws.pdf
     metrics:
       - results/cv/metrics.json:
           cache: false

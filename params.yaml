@@ -185,3 +185,5 @@ train:
     n_boot: 2000
     level: 0.95
     seed: 1
+  probe:                        # the probes of 06_training re-run on other spatial partitions
+    fold_draws: 20              # draw 0 is the networks' own (crossval.seed), then seed + 1, ...

@@ -54,6 +54,7 @@ from uavterrain.params import load_section
 train = load_section("train")
 
 # %%
+import dataclasses
 import json
 import time
 
@@ -64,11 +65,19 @@ from IPython.display import Markdown, display
 
 from uavterrain import paths
 from uavterrain.atomic import staged_folder
-from uavterrain.crossval import VIEWS, CrossValConfig, read_crossval_data, run_crossval
+from uavterrain.crossval import VIEWS, CrossValConfig, make_folds, read_crossval_data, run_crossval
+from uavterrain.data import paired_poi_ids
 from uavterrain.model import select_device
 from uavterrain.paper import ABSTRACT_IMPROVEMENT, improvement_per_cell, mean_improvement, table1
 from uavterrain.plotting import VIEW_COLORS, save_figure, use_style
-from uavterrain.probe import one_hot, patch_statistics, ridge_rmse
+from uavterrain.probe import (
+    one_hot,
+    patch_statistics,
+    probe_over_fold_draws,
+    ridge_rmse,
+    share_all_below,
+    summarise_fold_draws,
+)
 from uavterrain.scoring import (
     block_bootstrap_improvement,
     constant_errors,
@@ -257,6 +266,7 @@ whole_rows = result.predictions[(result.predictions["experiment"] == "whole")
                                 & (result.predictions["view"] == "uav")]
 probe = []
 labels_by_poi = data.labels.set_index("poi_id")
+stats_by_view = {}
 for view in ("ugv", "uav"):
     rows = data.index[data.index["view"] == view]
     if view == "ugv":
@@ -264,6 +274,7 @@ for view in ("ugv", "uav"):
     rows = rows.sort_values("row").groupby("poi_id").head(3)  # the views of a POI differ little
     stats = pd.DataFrame(patch_statistics(data.arrays[view][rows["row"].to_numpy()]),
                          index=rows["poi_id"].to_numpy()).groupby(level=0).mean()
+    stats_by_view[view] = stats
     for split, split_rows in whole_rows.groupby("split"):
         ids = split_rows["poi_id"].to_numpy()
         position = pd.Series(np.arange(len(ids)), index=ids)
@@ -284,6 +295,75 @@ network = whole.assign(probe="ResNet18")[["view", "split", "metric", "probe",
 display(pd.concat([probe, network]).pivot_table(index=["split", "metric", "probe"],
                                                 columns="view", values="ratio_to_constant")
         .round(3))
+
+# %% [markdown]
+# ## How much does the partition decide? The probes over other fold draws
+# The networks are trained on one spatial partition (`train.crossval.seed`); whether a Whole
+# cell lands just below or just above the constant can depend on which blocks were held out. A
+# network per partition is beyond this stage's budget, but the probes cost milliseconds, so they
+# are re-run on `train.probe.fold_draws` spatial partitions of the same paired POIs (draw 0 is the
+# networks' own). Three readers of each patch: the ridge probe on the statistics; a *terrain
+# recogniser* on the same statistics (a softmax regression that learns which terrain a patch
+# shows, then predicts that terrain's training mean, weighted by its class probabilities;
+# `accuracy` on held-out ground); and the true terrain (what recognising it every time would
+# score). Per cell: median ratio to the constant over the draws, its 10–90 % range, the share of
+# draws below 1; then the share of draws in which *all six* Whole cells (three metrics, two
+# views) are below the constant, the form of the spatial criterion of issue 6.
+
+# %%
+draw_params = train["probe"]
+labelled = set(data.labels["poi_id"])
+paired = [p for p in paired_poi_ids(data.index, config.ugv_max_distance_m) if p in labelled]
+paired_pois = data.pois.set_index("poi_id").loc[paired].reset_index()
+draws = [make_folds(paired_pois, "spatial", dataclasses.replace(config, seed=config.seed + k))
+         for k in range(draw_params["fold_draws"])]
+paired_labels = labels_by_poi.loc[paired, ["m_z", "m_omega", "m_p"]]
+paired_terrain = one_hot(paired_pois["terrain"])
+over_draws = pd.concat([
+    probe_over_fold_draws({"statistics": stats_by_view[view].loc[paired].to_numpy(),
+                           "terrain (true)": paired_terrain}, paired_labels, draws,
+                          recognise={"statistics": stats_by_view[view].loc[paired].to_numpy()},
+                          terrains=paired_pois["terrain"].to_numpy()).assign(view=view)
+    for view in VIEWS], ignore_index=True)
+draw_summary = summarise_fold_draws(over_draws, by=("input", "metric", "view"))
+display(draw_summary.pivot_table(index=["input", "metric"], columns="view",
+                                 values=["median", "p10", "p90", "share_below_1"]).round(3))
+recognition = over_draws.dropna(subset=["accuracy"]).groupby("view")["accuracy"].agg(
+    ["median", "min", "max"])
+display(recognition.round(3).rename_axis("terrain recognised from the statistics, held out"))
+criterion_share = share_all_below(over_draws)
+network_cells = whole[whole["split"] == "spatial"]
+network_meets = bool((network_cells["rmse_mean"] < network_cells["constant_mean"]).all())
+display(Markdown(
+    f"Share of {draw_params['fold_draws']} spatial partitions in which all six Whole cells are "
+    "below the constant: " + ", ".join(f"{name} {share:.0%}" for name, share
+                                        in criterion_share.items())
+    + f". The networks, on draw 0 only: {'all six below' if network_meets else 'not all six'}."))
+
+# %%
+fig, axes = plt.subplots(1, 3, figsize=(7.2, 2.6))
+readers = ["statistics", "statistics -> terrain", "terrain (true)"]
+for ax, metric in zip(axes, ("m_z", "m_omega", "m_p")):
+    for i, reader in enumerate(readers):
+        for j, view in enumerate(VIEWS):
+            ratios = over_draws[(over_draws["input"] == reader) & (over_draws["metric"] == metric)
+                                & (over_draws["view"] == view)]["ratio_to_constant"]
+            x = i + (j - 0.5) * 0.3
+            ax.plot(np.full(len(ratios), x), ratios, "o", ms=2.5, alpha=0.6,
+                    color=VIEW_COLORS[view], label=view.upper() if (i, metric) == (0, "m_z")
+                    else None)
+    for j, view in enumerate(VIEWS):
+        cell = network_cells[(network_cells["metric"] == metric) & (network_cells["view"] == view)]
+        ax.plot(3 + (j - 0.5) * 0.3, float(cell["ratio_to_constant"].iloc[0]), "*", ms=7,
+                color=VIEW_COLORS[view])
+    ax.axhline(1.0, color="0.3", lw=0.8, ls="--")
+    ax.set_xticks(range(4), ["probe", "recognised\nterrain", "true\nterrain",
+                             "ResNet18\n(draw 0)"], fontsize=7)
+    ax.set_title({"m_z": "$M_z$", "m_omega": "$M_\\omega$", "m_p": "$M_p$"}[metric], fontsize=9)
+axes[0].set_ylabel("RMSE / constant's (spatial, Whole)")
+axes[0].legend(fontsize=7)
+fig.tight_layout()
+save_figure(fig, "train_fold_draws")
 
 # %% [markdown]
 # ## Is the aerial view better? A paired interval
@@ -384,7 +464,8 @@ written = save_figure(fig, "train_curves")
 # ## Metrics for DVC
 # `results/cv/metrics.json`: per split, row, view and metric the mean and std RMSE and the
 # constant predictor's; the improvements; the bootstrap intervals (UAV against UGV, each view
-# against the constant); the Whole rows' error decomposition (fold means); the time the stage took.
+# against the constant); the Whole rows' error decomposition (fold means); the probes over other
+# spatial partitions; the time the stage took.
 
 # %%
 def nested(table: pd.DataFrame) -> dict:
@@ -419,6 +500,14 @@ metrics = {
         "var_prediction": float(r["var_prediction"]), "two_cov": float(r["two_cov"])}
         for (split, metric, _, view), r in decomposition_mean.xs(
             "ResNet18", level="predictor", drop_level=False).iterrows()},
+    "fold_draws": {
+        "draws": int(draw_params["fold_draws"]),
+        "share_all_six_below_constant": {name: float(v) for name, v in criterion_share.items()},
+        "recognition_accuracy_median": {view: float(r["median"])
+                                        for view, r in recognition.iterrows()},
+        "cells": {f"{r.input}/{r.view}/{r.metric}": {
+            "median": float(r.median), "p10": float(r.p10), "p90": float(r.p90),
+            "share_below_1": float(r.share_below_1)} for r in draw_summary.itertuples()}},
     "timing": {"seconds": elapsed, "images": images, "device": device.type},
 }
 (paths.results_dir() / "cv" / "metrics.json").write_text(json.dumps(metrics, indent=2),

@@ -34,3 +34,5 @@ train:
   bootstrap:
     block_m: 5.0
     n_boot: 200
+  probe:
+    fold_draws: 3
