@@ -167,10 +167,11 @@ train:
     splits: [random, spatial]
     spatial_rows: whole         # rows run in the spatial mode: whole | all (paper)
     networks: joint             # joint: one net per view, three outputs | per_metric (paper)
-    subset_init: whole          # terrain rows start from their fold's Whole model | scratch (paper)
+    subset_init: recalibrate    # terrain rows: the fold's Whole net, outputs refitted to the row's
+                                # label units | whole: fine-tuned from it | scratch (paper)
     head_init: mean             # mean: nets trained from scratch start as the constant | random
     epochs: 2                   # Whole rows; the 7-minute CPU budget of the stage
-    subset_epochs: 1            # terrain rows
+    subset_epochs: 0            # terrain rows (0: recalibration only, no fine-tuning)
     batch_size: 32
     lr: 1.0e-3                  # peak of the one-cycle schedule
     subset_lr: 1.0e-4           # terrain rows; null: lr. Fine-tuning from Whole at lr undoes it

@@ -36,7 +36,14 @@
 #   *spatial*: folds of whole 10 m blocks of ground per session, POIs whose patches could overlap
 #   a patch of another fold dropped; the validation share is cut as blocks too.
 # * A terrain row's folds are the Whole folds restricted to that terrain, so all rows share one
-#   partition.
+#   partition. In the default profile a terrain row does not train a network of its own
+#   (`train.crossval.subset_init: recalibrate`): it takes its fold's Whole network and refits two
+#   numbers per metric, a scale and a shift of the output's logit, on the row's training POIs, so
+#   that the outputs speak the row's label units (the terrain's own min-max), which the Whole
+#   network's do not. Fine-tuning the whole network for an epoch at a tenth of the Whole rate
+#   (`whole`) left 22 of the 30 terrain cells up to 35 % above the constant predictor, because
+#   one epoch did not undo the change of units; the `paper` profile trains every row from
+#   scratch.
 # * **The head's start** (`train.crossval.head_init`). With `mean` (default profile) a network
 #   trained from scratch starts as the constant predictor: the head's last layer has zero weights
 #   and the bias that makes the sigmoid output the training folds' mean label. PyTorch's default
@@ -144,7 +151,14 @@ if config.head_init == "mean":
                     "layer: zero weights, bias at the training mean)")
 if config.spatial_rows == "whole" and "spatial" in config.splits:
     settings.append("the spatial split on the Whole row only")
-if config.subset_init == "whole":
+if config.subset_init == "recalibrate":
+    settings.append("terrain rows: their fold's Whole network (never trained on their held-out "
+                    "POIs) with each output recalibrated to the row's label units (logit scale "
+                    "and shift, least squares on the row's training POIs)"
+                    + (f", then fine-tuned for {config.subset_epochs} "
+                       f"epoch{'s' * (config.subset_epochs != 1)} at lr {config.terrain_lr:g}"
+                       if config.subset_epochs else ""))
+elif config.subset_init == "whole":
     settings.append(f"terrain rows fine-tuned for {config.subset_epochs} "
                     f"epoch{'s' * (config.subset_epochs != 1)} at lr {config.terrain_lr:g} "
                     "from their fold's Whole model (never trained on their held-out POIs)")

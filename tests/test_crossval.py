@@ -272,3 +272,52 @@ def test_terrain_mean_predictor_recomputed_by_hand(run, campaign) -> None:
 def test_bf16_refused_for_small_patches(campaign) -> None:
     with pytest.raises(CrossValError, match="bf16 needs patches of at least 64 px, got 16"):
         run_crossval(campaign, config(precision="bf16"), CPU, progress=False)
+
+
+def _state_and_last_weight(path: Path) -> tuple[dict, torch.Tensor]:
+    state = load_checkpoint(path).model.state_dict()
+    return state, state[max(k for k in state if k.startswith("backbone.fc.")
+                            and k.endswith(".weight"))]
+
+
+def test_recalibrated_terrain_rows_are_their_whole_network_with_two_numbers_per_metric(
+        campaign, tmp_path: Path) -> None:
+    """``recalibrate`` keeps every weight of the fold's Whole network but the head's last layer,
+    whose row for each metric is the Whole row times one scale (the bias moved by a shift)."""
+    run = run_crossval(campaign, config(splits=["random"], subset_init="recalibrate",
+                                        subset_epochs=0), CPU, models_dir=tmp_path,
+                       progress=False)
+    for fold in range(3):
+        whole, w_weight = _state_and_last_weight(tmp_path / f"whole-random-uav-joint-fold{fold}.pt")
+        row, r_weight = _state_and_last_weight(tmp_path / f"gravel-random-uav-joint-fold{fold}.pt")
+        last = [k for k in whole if k.startswith("backbone.fc.4.")]
+        for key in whole:
+            if key not in last:
+                assert torch.equal(whole[key], row[key]), key
+        w, r = w_weight.double().numpy(), r_weight.double().numpy()
+        scale = np.sum(r * w, axis=1) / np.sum(w * w, axis=1)  # one number per metric
+        np.testing.assert_allclose(r, scale[:, None] * w, atol=1e-6 * np.abs(r).max())
+        assert not np.allclose(scale, 1.0)  # the units did change
+    history = run.history[run.history["experiment"] == "gravel"]
+    assert history["epoch"].tolist() == [0] * 6  # 3 folds x 2 views, no fine-tuning epoch
+    with pytest.raises(CrossValError, match="subset_epochs must be an integer >= 1"):
+        config(subset_epochs=0)
+
+
+def test_recalibration_never_reads_held_out_labels(campaign) -> None:
+    """Absurd labels on a terrain row's held-out POIs of fold 0 leave its predictions as they
+    were: the logit scale and shift are fitted on the row's training POIs only."""
+    small = config(splits=["random"], subset_init="recalibrate", subset_epochs=0)
+    first = run_crossval(campaign, small, CPU, progress=False).predictions
+    gravel = first[(first["experiment"] == "gravel") & (first["fold"] == 0)]
+    labels = campaign.labels.copy()
+    labels.loc[labels["poi_id"].isin(set(gravel["poi_id"])), ["m_z", "m_omega", "m_p"]] = 1e6
+    again = run_crossval(CrossValData(campaign.index, campaign.arrays, labels, campaign.pois),
+                         small, CPU, progress=False).predictions
+    key = ["view", "metric", "poi_id"]
+    after = again[(again["experiment"] == "gravel") & (again["fold"] == 0)].set_index(key)
+    before = gravel.set_index(key)
+    np.testing.assert_array_equal(after.loc[before.index, "prediction"], before["prediction"])
+    # the recalibration did change the outputs: they are no longer the Whole network's
+    whole = first[(first["experiment"] == "whole") & (first["fold"] == 0)].set_index(key)
+    assert not np.allclose(before["prediction"], whole.loc[before.index, "prediction"])

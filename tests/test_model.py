@@ -85,3 +85,11 @@ def test_bad_outputs_refused() -> None:
 
 def test_select_device_matches_cuda_availability() -> None:
     assert select_device().type == ("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def test_rescale_logits_refuses_wrong_shapes_and_non_finite_values() -> None:
+    model = TerrainPredictor(outputs=3)
+    with pytest.raises(ModelError, match="one scale and one shift per output \\(3\\)"):
+        model.rescale_logits(np.ones(2), np.zeros(3))
+    with pytest.raises(ModelError, match="non-finite"):
+        model.rescale_logits(np.array([1.0, np.nan, 1.0]), np.zeros(3))

@@ -13,6 +13,7 @@ from uavterrain.data import LabelScaler, PatchDataset
 from uavterrain.model import TerrainPredictor
 from uavterrain.training import (
     TrainingError,
+    fit_logit_calibration,
     load_checkpoint,
     make_loader,
     predict,
@@ -160,3 +161,20 @@ def test_a_lone_last_training_sample_is_left_out() -> None:
     assert [len(b[0]) for b in make_loader(data, 4, shuffle=True, seed=0)] == [4, 4]
     assert [len(b[0]) for b in make_loader(data, 4, shuffle=False, seed=0)] == [4, 4, 1]
     assert [len(b[0]) for b in make_loader(data, 3, shuffle=True, seed=0)] == [3, 3, 3]
+
+
+def test_logit_calibration_recovers_a_logistic_map_and_never_loses_to_the_mean() -> None:
+    rng = np.random.default_rng(5)
+    z = rng.normal(size=(200, 2))
+    exact = 1.0 / (1.0 + np.exp(-(np.array([2.0, -0.5]) * z + np.array([0.3, -1.2]))))
+    scale, shift = fit_logit_calibration(z, exact)
+    np.testing.assert_allclose(scale, [2.0, -0.5], atol=1e-6)
+    np.testing.assert_allclose(shift, [0.3, -1.2], atol=1e-6)
+    # logits that say nothing about the targets: the fit is at most as bad as their mean
+    targets = rng.uniform(size=(200, 2))
+    scale, shift = fit_logit_calibration(z, targets)
+    fitted = 1.0 / (1.0 + np.exp(-(scale * z + shift)))
+    assert np.all(np.mean((fitted - targets) ** 2, axis=0) <= targets.var(axis=0) + 1e-12)
+    assert np.all(np.abs(scale) < 0.2)
+    with pytest.raises(TrainingError, match="of one shape"):
+        fit_logit_calibration(z, targets[:, :1])

@@ -8,7 +8,8 @@
 - **Folds.** ``k`` folds are drawn once over all paired POIs per split mode; a terrain row's fold
   ``i`` is the Whole fold ``i`` restricted to that terrain, so the rows share their partition
   (and a terrain model may start from the Whole model of its fold without ever having seen its
-  held-out POIs). ``random``: the paper's split over POIs. ``spatial``: whole blocks of ground
+  held-out POIs: ``subset_init`` ``whole`` fine-tunes it, ``recalibrate`` refits its outputs'
+  logit scale and shift to the row's label units, :func:`recalibrate_to_rows`). ``random``: the paper's split over POIs. ``spatial``: whole blocks of ground
   per session, POIs at block borders dropped, so no patch of one fold overlaps another's.
 - **Validation.** Within each fold, ``validation_fraction`` of the training POIs is held back for
   checkpoint selection: at random (random mode) or as whole blocks (spatial mode). Label scaling
@@ -22,6 +23,7 @@
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
@@ -32,11 +34,19 @@ import numpy as np
 import pandas as pd
 import torch
 
-from uavterrain.data import (METRICS, LabelScaler, PatchDataset, paired_poi_ids,
-                             random_folds, spatial_folds, spatial_validation_split,
-                             training_ids, validation_split)
+from uavterrain.data import (
+    METRICS,
+    LabelScaler,
+    PatchDataset,
+    paired_poi_ids,
+    random_folds,
+    spatial_folds,
+    spatial_validation_split,
+    training_ids,
+    validation_split,
+)
 from uavterrain.model import TerrainPredictor
-from uavterrain.training import predict, save_checkpoint, train_model
+from uavterrain.training import fit_logit_calibration, predict, save_checkpoint, train_model
 
 WHOLE = "whole"
 SPLITS = ("random", "spatial")
@@ -97,7 +107,7 @@ class CrossValConfig:
 
     def check(self) -> None:
         choices = {"spatial_rows": ("whole", "all"), "networks": ("joint", "per_metric"),
-                   "subset_init": ("scratch", "whole"), "head_init": ("mean", "random"),
+                   "subset_init": ("scratch", "whole", "recalibrate"), "head_init": ("mean", "random"),
                    "save_models": ("none", "whole", "all")}
         for key, options in choices.items():
             if getattr(self, key) not in options:
@@ -108,8 +118,10 @@ class CrossValConfig:
                                 f"got {list(self.splits)}")
         for key in ("folds", "epochs", "subset_epochs", "batch_size"):
             value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise CrossValError(f"train.{key} must be a positive integer, got {value!r}")
+            # a recalibrated Whole network is a terrain row's model even without fine-tuning
+            least = 0 if key == "subset_epochs" and self.subset_init == "recalibrate" else 1
+            if isinstance(value, bool) or not isinstance(value, int) or value < least:
+                raise CrossValError(f"train.{key} must be an integer >= {least}, got {value!r}")
         if self.folds < 2:
             raise CrossValError(f"train.folds must be ≥ 2, got {self.folds}")
         for key in ("lr", "subset_lr"):
@@ -263,18 +275,25 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
                     model = TerrainPredictor(outputs=len(metrics), weights_path=config.weights_path)
                     start_key = (experiment.split, view, fold, metrics)
                     constant = constant_prediction(scaler, data.labels, train_val)
-                    if experiment.name != WHOLE and config.subset_init == "whole":
+                    fit_history: list[dict[str, Any]] = []
+                    if experiment.name != WHOLE and config.subset_init != "scratch":
                         if start_key not in whole_states:
                             raise CrossValError(f"{experiment.key}: no whole model of fold {fold} "
                                                 f"({view}) to start from")
                         model.load_state_dict(whole_states[start_key])
+                        if config.subset_init == "recalibrate":
+                            fit_history = recalibrate_to_rows(model, train_ds, val_ds, device,
+                                                              config.precision)
+                            images += len(train_ds) + len(val_ds)
                     elif config.head_init == "mean":
                         model.start_at_mean(constant)
                     network = "joint" if len(metrics) > 1 else metrics[0]
-                    model, fit_history = train_model(
-                        model, train_ds, val_ds, epochs, config.batch_size, lr, seed,
-                        device, progress=False, precision=config.precision,
-                        schedule=config.schedule)
+                    if epochs > 0:
+                        model, trained = train_model(
+                            model, train_ds, val_ds, epochs, config.batch_size, lr, seed,
+                            device, progress=False, precision=config.precision,
+                            schedule=config.schedule)
+                        fit_history = fit_history + trained
                     images += epochs * (len(train_ds) + len(val_ds)) + len(test_ds)
                     if experiment.name == WHOLE:
                         whole_states[start_key] = {k: v.detach().cpu().clone()
@@ -307,6 +326,28 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
         bar.close()
     predictions = pd.concat(rows, ignore_index=True)[list(PREDICTION_COLUMNS)]
     return CrossValResult(predictions, pd.DataFrame(history), pd.DataFrame(timings))
+
+
+def recalibrate_to_rows(model: TerrainPredictor, train_ds: PatchDataset, val_ds: PatchDataset,
+                        device: torch.device, precision: str) -> list[dict[str, Any]]:
+    """Recalibrate a Whole network's outputs to a terrain row's label units, in place.
+
+    A terrain row normalises its labels within the terrain, so the Whole network's outputs are
+    in other units (and, a short run's predictions being squeezed towards the Whole mean, off
+    that terrain's mean too). Per metric, two numbers map its logit ``z`` to ``scale·z + shift``,
+    fitted by least squares on the row's training POIs (:func:`fit_logit_calibration`; the
+    views are the training draw's, unmirrored). Returns one history row (epoch 0): the MSE on
+    those POIs and on the validation POIs after the fit.
+    """
+    plain = copy.copy(train_ds)
+    plain.augment = False
+    logits = predict(model, plain, device, precision=precision, logits=True)
+    scale, shift = fit_logit_calibration(logits, train_ds.targets)
+    model.rescale_logits(scale, shift)
+    fitted = 1.0 / (1.0 + np.exp(-(scale * logits + shift)))
+    val_error = predict(model, val_ds, device, precision=precision) - val_ds.targets
+    return [{"epoch": 0, "train_loss": float(np.mean((fitted - train_ds.targets) ** 2)),
+             "val_loss": float(np.mean(val_error**2))}]
 
 
 def constant_prediction(scaler: LabelScaler, labels: pd.DataFrame, ids: list[str]) -> np.ndarray:

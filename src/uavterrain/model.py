@@ -86,6 +86,35 @@ class TerrainPredictor(nn.Module):
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return torch.sigmoid(self.backbone(images))
 
+    def logits(self, images: torch.Tensor) -> torch.Tensor:
+        """``(B, outputs)`` the values before the sigmoid."""
+        return self.backbone(images)
+
+    def rescale_logits(self, scale: np.ndarray, shift: np.ndarray) -> None:
+        """Replace each output's logit ``z`` by ``scale·z + shift`` (``(outputs,)`` each): the head's
+        last layer gets its rows scaled and its bias moved, so the network is still ResNet18, a
+        three-layer head and a sigmoid, now predicting ``sigmoid(scale·z + shift)``.
+
+        >>> model = TerrainPredictor(outputs=2).eval()
+        >>> x = torch.rand(4, 3, 32, 32)
+        >>> z = model.logits(x).detach()
+        >>> model.rescale_logits(np.array([2.0, 0.0]), np.array([-1.0, 0.5]))
+        >>> expected = torch.sigmoid(z * torch.tensor([2.0, 0.0]) + torch.tensor([-1.0, 0.5]))
+        >>> bool(torch.allclose(model(x), expected, atol=1e-6))
+        True
+        """
+        scale, shift = np.asarray(scale, np.float64), np.asarray(shift, np.float64)
+        if scale.shape != (self.outputs,) or shift.shape != (self.outputs,):
+            raise ModelError(f"rescale_logits needs one scale and one shift per output "
+                             f"({self.outputs}), got shapes {scale.shape} and {shift.shape}")
+        if not (np.all(np.isfinite(scale)) and np.all(np.isfinite(shift))):
+            raise ModelError(f"rescale_logits got non-finite values: {scale}, {shift}")
+        last = self.backbone.fc[-1]
+        with torch.no_grad():
+            factor = torch.from_numpy(scale).to(last.weight.dtype)
+            last.weight.mul_(factor[:, None])
+            last.bias.mul_(factor).add_(torch.from_numpy(shift).to(last.bias.dtype))
+
     def start_at_mean(self, mean: np.ndarray) -> None:
         """Make the network predict ``mean`` ``(outputs,)`` (normalised labels, each in (0, 1))
         for every input: the head's last layer gets zero weights and the bias logit(mean).

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from scipy import optimize
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
@@ -182,19 +183,59 @@ def train_model(model: nn.Module, train_ds: Dataset, val_ds: Dataset, epochs: in
 
 
 def predict(model: nn.Module, dataset: Dataset, device: torch.device, batch_size: int = 256,
-            precision: str = "fp32") -> np.ndarray:
-    """``(N, M)`` float64 predictions (normalised units) for the items of ``dataset`` in order."""
+            precision: str = "fp32", logits: bool = False) -> np.ndarray:
+    """``(N, M)`` float64 predictions (normalised units) for the items of ``dataset`` in order;
+    with ``logits``, the values before the sigmoid (``model.logits``)."""
     model = model.to(device).eval()
     loader = make_loader(dataset, batch_size, shuffle=False, seed=0)
+    forward = model.logits if logits else model
     chunks = []
     with torch.no_grad():
         for images, _ in loader:
             with autocast(device, precision):
-                outputs = model(to_device(images, device, precision))
+                outputs = forward(to_device(images, device, precision))
             chunks.append(outputs.float().cpu().numpy())
     if not chunks:
         raise TrainingError("nothing to predict: the dataset is empty")
     return np.concatenate(chunks).astype(np.float64)
+
+
+def fit_logit_calibration(logits: np.ndarray, targets: np.ndarray,
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """``(scale, shift)`` ``(M,)`` minimising, per output, the squared error of
+    ``sigmoid(scale·z + shift)`` against ``targets`` ``(N, M)`` (in [0, 1]) for ``logits`` ``z``
+    ``(N, M)``: a network's outputs recalibrated to other label units by two numbers each
+    (:meth:`~uavterrain.model.TerrainPredictor.rescale_logits` applies them). ``scale = 0``,
+    ``shift = logit(mean target)`` is the constant predictor, so the fit is never worse than it on
+    these rows.
+
+    >>> z = np.linspace(-3.0, 3.0, 50)[:, None]
+    >>> scale, shift = fit_logit_calibration(z, 1.0 / (1.0 + np.exp(-(0.5 * z - 1.0))))
+    >>> [round(float(scale[0]), 6), round(float(shift[0]), 6)]
+    [0.5, -1.0]
+    """
+    logits, targets = np.asarray(logits, np.float64), np.asarray(targets, np.float64)
+    if logits.ndim != 2 or logits.shape != targets.shape or len(logits) < 2:
+        raise TrainingError(f"calibration needs (N >= 2, M) logits and targets of one shape, got "
+                            f"{logits.shape} and {targets.shape}")
+    scale, shift = np.zeros(logits.shape[1]), np.zeros(logits.shape[1])
+    for j in range(logits.shape[1]):
+        z, y = logits[:, j], targets[:, j]
+        mean = float(np.clip(y.mean(), 1e-3, 1.0 - 1e-3))
+        start = np.array([0.0, np.log(mean / (1.0 - mean))])  # the constant predictor
+
+        def residual(p: np.ndarray, z: np.ndarray = z, y: np.ndarray = y) -> np.ndarray:
+            return 1.0 / (1.0 + np.exp(-(p[0] * z + p[1]))) - y
+
+        def jacobian(p: np.ndarray, z: np.ndarray = z) -> np.ndarray:
+            s = 1.0 / (1.0 + np.exp(-(p[0] * z + p[1])))
+            return np.column_stack([s * (1.0 - s) * z, s * (1.0 - s)])
+
+        fit = optimize.least_squares(residual, start, jac=jacobian, method="lm", xtol=1e-12,
+                                     ftol=1e-12)
+        best = fit.x if np.sum(fit.fun**2) <= np.sum(residual(start) ** 2) else start
+        scale[j], shift[j] = best
+    return scale, shift
 
 
 def _check_plain(value: Any, where: str) -> None:
