@@ -9,8 +9,9 @@
   ``i`` is the Whole fold ``i`` restricted to that terrain, so the rows share their partition
   (and a terrain model may start from the Whole model of its fold without ever having seen its
   held-out POIs: ``subset_init`` ``whole`` fine-tunes it, ``recalibrate`` refits its outputs'
-  logit scale and shift to the row's label units, :func:`recalibrate_to_rows`). ``random``: the paper's split over POIs. ``spatial``: whole blocks of ground
-  per session, POIs at block borders dropped, so no patch of one fold overlaps another's.
+  logit scale and shift to the row's label units, :func:`recalibrate_to_rows`). ``random``:
+  the paper's split over POIs. ``spatial``: whole blocks of ground per session, POIs at block
+  borders dropped, so no patch of one fold overlaps another's.
 - **Validation.** Within each fold, ``validation_fraction`` of the training POIs is held back for
   checkpoint selection: at random (random mode) or as whole blocks (spatial mode). Label scaling
   is fitted on the fold's training POIs (validation included), never on the held-out fold.
@@ -107,8 +108,8 @@ class CrossValConfig:
 
     def check(self) -> None:
         choices = {"spatial_rows": ("whole", "all"), "networks": ("joint", "per_metric"),
-                   "subset_init": ("scratch", "whole", "recalibrate"), "head_init": ("mean", "random"),
-                   "save_models": ("none", "whole", "all")}
+                   "subset_init": ("scratch", "whole", "recalibrate"),
+                   "head_init": ("mean", "random"), "save_models": ("none", "whole", "all")}
         for key, options in choices.items():
             if getattr(self, key) not in options:
                 raise CrossValError(f"train.{key} must be one of {options}, "

@@ -91,9 +91,10 @@ class TerrainPredictor(nn.Module):
         return self.backbone(images)
 
     def rescale_logits(self, scale: np.ndarray, shift: np.ndarray) -> None:
-        """Replace each output's logit ``z`` by ``scale·z + shift`` (``(outputs,)`` each): the head's
-        last layer gets its rows scaled and its bias moved, so the network is still ResNet18, a
-        three-layer head and a sigmoid, now predicting ``sigmoid(scale·z + shift)``.
+        """Replace each output's logit ``z`` by ``scale·z + shift`` (``(outputs,)`` each).
+
+        The head's last layer gets its rows scaled and its bias moved, so the network is still
+        ResNet18, a three-layer head and a sigmoid, now predicting ``sigmoid(scale·z + shift)``.
 
         >>> model = TerrainPredictor(outputs=2).eval()
         >>> x = torch.rand(4, 3, 32, 32)
