@@ -61,7 +61,6 @@ from uavterrain.params import load_section
 train = load_section("train")
 
 # %%
-import dataclasses
 import json
 import time
 
@@ -72,8 +71,14 @@ from IPython.display import Markdown, display
 
 from uavterrain import paths
 from uavterrain.atomic import staged_folder
-from uavterrain.crossval import VIEWS, CrossValConfig, make_folds, read_crossval_data, run_crossval
-from uavterrain.data import paired_poi_ids
+from uavterrain.crossval import (
+    VIEWS,
+    CrossValConfig,
+    paired_pois,
+    read_crossval_data,
+    run_crossval,
+    spatial_fold_draws,
+)
 from uavterrain.model import select_device
 from uavterrain.paper import ABSTRACT_IMPROVEMENT, improvement_per_cell, mean_improvement, table1
 from uavterrain.plotting import VIEW_COLORS, save_figure, use_style
@@ -81,7 +86,7 @@ from uavterrain.probe import (
     one_hot,
     patch_statistics,
     probe_over_fold_draws,
-    ridge_rmse,
+    ratio_to_constant,
     share_all_below,
     summarise_fold_draws,
 )
@@ -300,9 +305,8 @@ for view in ("ugv", "uav"):
         for metric in ("m_z", "m_omega", "m_p"):
             y = labels_by_poi.loc[ids, metric].to_numpy()
             for name, features in inputs.items():
-                scores = np.array(ridge_rmse(features, y, held))
                 probe.append({"view": view, "split": split, "metric": metric, "probe": name,
-                              "ratio_to_constant": scores[:, 0].mean() / scores[:, 1].mean()})
+                              "ratio_to_constant": ratio_to_constant(features, y, held)})
 probe = pd.DataFrame(probe)
 network = whole.assign(probe="ResNet18")[["view", "split", "metric", "probe",
                                           "ratio_to_constant"]]
@@ -326,18 +330,16 @@ display(pd.concat([probe, network]).pivot_table(index=["split", "metric", "probe
 
 # %%
 draw_params = train["probe"]
-labelled = set(data.labels["poi_id"])
-paired = [p for p in paired_poi_ids(data.index, config.ugv_max_distance_m) if p in labelled]
-paired_pois = data.pois.set_index("poi_id").loc[paired].reset_index()
-draws = [make_folds(paired_pois, "spatial", dataclasses.replace(config, seed=config.seed + k))
-         for k in range(draw_params["fold_draws"])]
+pois = paired_pois(data, config.ugv_max_distance_m)
+paired = pois["poi_id"].tolist()
+draws = spatial_fold_draws(pois, config, draw_params["fold_draws"])
 paired_labels = labels_by_poi.loc[paired, ["m_z", "m_omega", "m_p"]]
-paired_terrain = one_hot(paired_pois["terrain"])
+paired_terrain = one_hot(pois["terrain"])
 over_draws = pd.concat([
     probe_over_fold_draws({"statistics": stats_by_view[view].loc[paired].to_numpy(),
                            "terrain (true)": paired_terrain}, paired_labels, draws,
                           recognise={"statistics": stats_by_view[view].loc[paired].to_numpy()},
-                          terrains=paired_pois["terrain"].to_numpy()).assign(view=view)
+                          terrains=pois["terrain"].to_numpy()).assign(view=view)
     for view in VIEWS], ignore_index=True)
 draw_summary = summarise_fold_draws(over_draws, by=("input", "metric", "view"))
 display(draw_summary.pivot_table(index=["input", "metric"], columns="view",

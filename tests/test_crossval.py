@@ -17,9 +17,12 @@ from uavterrain.crossval import (
     CrossValData,
     CrossValError,
     Experiment,
+    make_folds,
+    paired_pois,
     plan_experiments,
     restrict_folds,
     run_crossval,
+    spatial_fold_draws,
 )
 from uavterrain.data import overlap_distance_m
 from uavterrain.training import load_checkpoint
@@ -321,3 +324,20 @@ def test_recalibration_never_reads_held_out_labels(campaign) -> None:
     # the recalibration did change the outputs: they are no longer the Whole network's
     whole = first[(first["experiment"] == "whole") & (first["fold"] == 0)].set_index(key)
     assert not np.allclose(before["prediction"], whole.loc[before.index, "prediction"])
+
+
+def test_paired_pois_and_fold_draws_are_the_networks_own(run, campaign) -> None:
+    result, _ = run
+    pois = paired_pois(campaign, 5.0)
+    assert not {"s1-0-00", "s2-0-00"} & set(pois["poi_id"])  # a view missing or too far
+    scored = result.predictions[(result.predictions["experiment"] == "whole")
+                                & (result.predictions["split"] == "random")]
+    assert set(pois["poi_id"]) == set(scored["poi_id"])
+    draws = spatial_fold_draws(pois, config(), 3)
+    assert draws[0] == make_folds(pois, "spatial", config())  # draw 0: the trained partition
+    spatial = result.predictions[(result.predictions["split"] == "spatial")
+                                 & (result.predictions["view"] == "uav")
+                                 & (result.predictions["metric"] == "m_z")]
+    assert [sorted(g["poi_id"]) for _, g in spatial.groupby("fold")] == \
+        [sorted(fold) for fold in draws[0]]
+    assert draws[1] != draws[0] and draws[2] != draws[1]

@@ -27,7 +27,7 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -174,6 +174,24 @@ def make_folds(pois: pd.DataFrame, split: str, config: CrossValConfig) -> list[l
     return spatial_folds(pois, config.folds, config.block_m, rng, group_column=GROUP_COLUMN)
 
 
+def paired_pois(data: CrossValData, ugv_max_distance_m: float) -> pd.DataFrame:
+    """The rows of ``data.pois`` that are labelled and seen from both views (a UGV view within
+    ``ugv_max_distance_m``): every experiment's POIs."""
+    paired = paired_poi_ids(data.index, ugv_max_distance_m)
+    if not paired:
+        raise CrossValError("no POI is seen from both views; nothing to cross-validate")
+    labelled = set(data.labels["poi_id"])
+    return data.pois.set_index("poi_id").loc[[p for p in paired if p in labelled]].reset_index()
+
+
+def spatial_fold_draws(pois: pd.DataFrame, config: CrossValConfig,
+                       draws: int) -> list[list[list[str]]]:
+    """``draws`` spatial partitions of ``pois`` (:func:`make_folds` under the seeds
+    ``config.seed``, ``config.seed + 1``, ...): draw 0 is the one the networks are trained on."""
+    return [make_folds(pois, "spatial", replace(config, seed=config.seed + k))
+            for k in range(draws)]
+
+
 def restrict_folds(folds: list[list[str]], keep: set[str], what: str) -> list[list[str]]:
     """Each fold restricted to ``keep``; an empty fold is an error naming the row."""
     restricted = [[p for p in part if p in keep] for part in folds]
@@ -220,12 +238,8 @@ def _size_px(config: CrossValConfig, arrays: Mapping[str, np.ndarray]) -> int:
 def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.device,
                  models_dir: Path | None = None, progress: bool = True) -> CrossValResult:
     """Every planned experiment × fold × view (× metric network): train, select, score."""
-    paired = paired_poi_ids(data.index, config.ugv_max_distance_m)
-    if not paired:
-        raise CrossValError("no POI is seen from both views; nothing to cross-validate")
-    labelled = set(data.labels["poi_id"])
-    paired = [p for p in paired if p in labelled]
-    pois = data.pois.set_index("poi_id").loc[paired].reset_index()
+    pois = paired_pois(data, config.ugv_max_distance_m)
+    paired = pois["poi_id"].tolist()
     terrain_of = dict(zip(pois["poi_id"], pois["terrain"]))
     terrains = sorted(pois["terrain"].unique())
     plan = plan_experiments(config, terrains)
@@ -427,8 +441,12 @@ __all__ = [
     "Experiment",
     "constant_prediction",
     "make_folds",
+    "paired_pois",
     "plan_experiments",
     "read_crossval_data",
+    "recalibrate_to_rows",
     "restrict_folds",
     "run_crossval",
+    "spatial_fold_draws",
+    "terrain_mean_prediction",
 ]
