@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import optimize
+from scipy import optimize, special
 
 FEATURES = ("r_mean", "g_mean", "b_mean", "r_std", "g_std", "b_std", "grad_mean", "grad_std",
             "laplace_mean", "p10", "p50", "p90")
@@ -123,7 +123,8 @@ def _recognition_scores(features: np.ndarray, terrains: Sequence[str], labels: n
         mu, sd = features[train].mean(axis=0), features[train].std(axis=0)
         z = (features - mu) / np.where(sd > 0, sd, 1.0)
         z = np.column_stack([z, z**2, np.ones(len(z))])
-        probability = _softmax_fit(z[train], codes[train], len(names), l2)(z[held])
+        weights = _softmax_fit(z[train], codes[train], len(names), l2)
+        probability = special.softmax(z[held] @ weights, axis=1)
         means = np.array([y[train][codes[train] == k].mean(axis=0) if np.any(codes[train] == k)
                           else y[train].mean(axis=0) for k in range(len(names))])
         rmse.append(np.sqrt(np.mean((probability @ means - y[held]) ** 2, axis=0)))
@@ -132,32 +133,22 @@ def _recognition_scores(features: np.ndarray, terrains: Sequence[str], labels: n
     return np.array(rmse), np.array(constant), np.array(accuracy)
 
 
-def _softmax_fit(z: np.ndarray, codes: np.ndarray, classes: int, l2: float):
-    """Multinomial logistic regression by L-BFGS (last column of ``z``: the unpenalised bias)."""
+def _softmax_fit(z: np.ndarray, codes: np.ndarray, classes: int, l2: float) -> np.ndarray:
+    """``(F, classes)`` weights of a multinomial logistic regression fitted by L-BFGS (last column
+    of ``z``: the unpenalised bias); class probabilities are ``special.softmax(z @ w, axis=1)``."""
     onehot = np.eye(classes)[codes]
     mask = np.ones((z.shape[1], classes))
     mask[-1] = 0.0
 
     def loss(flat: np.ndarray) -> tuple[float, np.ndarray]:
         w = flat.reshape(z.shape[1], classes)
-        logits = z @ w
-        logits -= logits.max(axis=1, keepdims=True)
-        p = np.exp(logits)
-        p /= p.sum(axis=1, keepdims=True)
+        p = special.softmax(z @ w, axis=1)
         value = -np.mean(np.sum(onehot * np.log(p + 1e-300), axis=1)) + l2 * np.sum((w * mask)**2)
         grad = z.T @ (p - onehot) / len(z) + 2.0 * l2 * w * mask
         return float(value), grad.ravel()
 
-    w = optimize.minimize(loss, np.zeros(z.shape[1] * classes), jac=True, method="L-BFGS-B",
-                          options={"maxiter": 500}).x.reshape(z.shape[1], classes)
-
-    def predict(rows: np.ndarray) -> np.ndarray:
-        logits = rows @ w
-        logits -= logits.max(axis=1, keepdims=True)
-        p = np.exp(logits)
-        return p / p.sum(axis=1, keepdims=True)
-
-    return predict
+    return optimize.minimize(loss, np.zeros(z.shape[1] * classes), jac=True, method="L-BFGS-B",
+                             options={"maxiter": 500}).x.reshape(z.shape[1], classes)
 
 
 def probe_over_fold_draws(inputs: Mapping[str, np.ndarray], labels: pd.DataFrame,
