@@ -1,17 +1,14 @@
-# One stage per notebook; every stage runs `python -m uavterrain.notebooks <stage>` (see
-# src/uavterrain/notebooks.py), which executes notebooks/<NN_name>.py with papermill into
+# One stage per notebook; every stage runs `python -m uavterrain.core.runner <stage>` (see
+# src/uavterrain/core/runner.py), which executes notebooks/<NN_name>.py with papermill into
 # reports/, injecting exactly the params sections listed under `params:`.
 stages:
   simulate:
-    cmd: python -m uavterrain.notebooks simulate
+    cmd: python -m uavterrain.core.runner simulate
     deps:
       - notebooks/00_simulate.py
+      - src/uavterrain/__init__.py
+      - src/uavterrain/core
       - src/uavterrain/sim
-      - src/uavterrain/geodesy.py
-      - src/uavterrain/geometry.py
-      - src/uavterrain/params.py
-      - src/uavterrain/paths.py
-      - src/uavterrain/plotting.py
     params:
       - sim
     outs:
@@ -28,20 +25,13 @@ stages:
       - figures/sim_visibility.pdf
 
   ingest:
-    cmd: python -m uavterrain.notebooks ingest
+    cmd: python -m uavterrain.core.runner ingest
     deps:
       - notebooks/01_ingest.py
       - data/raw
-      - src/uavterrain/recordings.py
-      - src/uavterrain/sessions.py
-      - src/uavterrain/role_tables.py
-      - src/uavterrain/topicmap.py
-      - src/uavterrain/camera_frames.py
-      - src/uavterrain/ingest_report.py
-      - src/uavterrain/geodesy.py
-      - src/uavterrain/params.py
-      - src/uavterrain/paths.py
-      - src/uavterrain/plotting.py
+      - src/uavterrain/__init__.py
+      - src/uavterrain/core
+      - src/uavterrain/ingest
     params:
       - ingest
     outs:
@@ -54,15 +44,13 @@ stages:
           cache: false
 
   calibration:
-    cmd: python -m uavterrain.notebooks calibration
+    cmd: python -m uavterrain.core.runner calibration
     deps:
       - notebooks/02_calibration.py
       - data/raw/calibration
-      - src/uavterrain/calibration.py
-      - src/uavterrain/geometry.py
-      - src/uavterrain/params.py
-      - src/uavterrain/paths.py
-      - src/uavterrain/plotting.py
+      - src/uavterrain/__init__.py
+      - src/uavterrain/calib
+      - src/uavterrain/core
     params:
       - calibration
     outs:
@@ -72,19 +60,15 @@ stages:
       - figures/calibration.pdf
 
   sync:
-    cmd: python -m uavterrain.notebooks sync
+    cmd: python -m uavterrain.core.runner sync
     deps:
       - notebooks/03_sync.py
       - data/interim
       - data/raw
-      - src/uavterrain/attitude.py
-      - src/uavterrain/sync.py
-      - src/uavterrain/sessions.py
-      - src/uavterrain/geodesy.py
-      - src/uavterrain/geometry.py
-      - src/uavterrain/params.py
-      - src/uavterrain/paths.py
-      - src/uavterrain/plotting.py
+      - src/uavterrain/__init__.py
+      - src/uavterrain/core
+      - src/uavterrain/ingest
+      - src/uavterrain/sync
     params:
       - sync
     outs:
@@ -98,7 +82,7 @@ stages:
 
 
   patches:
-    cmd: python -m uavterrain.notebooks patches
+    cmd: python -m uavterrain.core.runner patches
     deps:
       - notebooks/04_patch_extraction.py
       - data/raw
@@ -106,24 +90,11 @@ stages:
       - data/attitude
       - data/calibration.yaml
       - data/sync.yaml
-      - src/uavterrain/pois.py
-      - src/uavterrain/patches.py
-      - src/uavterrain/patches_ugv.py
-      - src/uavterrain/patches_uav.py
-      - src/uavterrain/patches_stage.py
-      - src/uavterrain/attitude.py
-      - src/uavterrain/sync.py
-      - src/uavterrain/recordings.py
-      - src/uavterrain/sessions.py
-      - src/uavterrain/camera_frames.py
-      - src/uavterrain/topicmap.py
-      - src/uavterrain/role_tables.py
-      - src/uavterrain/ingest_report.py
-      - src/uavterrain/geodesy.py
-      - src/uavterrain/geometry.py
-      - src/uavterrain/params.py
-      - src/uavterrain/paths.py
-      - src/uavterrain/plotting.py
+      - src/uavterrain/__init__.py
+      - src/uavterrain/core
+      - src/uavterrain/dataset
+      - src/uavterrain/ingest
+      - src/uavterrain/sync
     params:
       - patches
       - sync.marker
@@ -135,16 +106,16 @@ stages:
       - figures/patch_gallery.pdf
 
   labels:
-    cmd: python -m uavterrain.notebooks labels
+    cmd: python -m uavterrain.core.runner labels
     deps:
       - notebooks/05_labels.py
       - data/interim
       - data/pois.parquet
-      - src/uavterrain/labels.py
-      - src/uavterrain/recordings.py
-      - src/uavterrain/params.py
-      - src/uavterrain/paths.py
-      - src/uavterrain/plotting.py
+      - src/uavterrain/__init__.py
+      - src/uavterrain/core
+      - src/uavterrain/dataset
+      - src/uavterrain/ingest
+      - src/uavterrain/sync
     params:
       - labels
     outs:
@@ -159,24 +130,16 @@ stages:
           cache: false
 
   train:
-    cmd: python -m uavterrain.notebooks train
+    cmd: python -m uavterrain.core.runner train
     deps:
       - notebooks/06_training.py
       - data/pois.parquet
       - data/labels.parquet
       - data/patches
-      - src/uavterrain/crossval.py
-      - src/uavterrain/data.py
-      - src/uavterrain/model.py
-      - src/uavterrain/training.py
-      - src/uavterrain/scoring.py
-      - src/uavterrain/tables.py
-      - src/uavterrain/paper.py
-      - src/uavterrain/probe.py
-      - src/uavterrain/atomic.py
-      - src/uavterrain/params.py
-      - src/uavterrain/paths.py
-      - src/uavterrain/plotting.py
+      - src/uavterrain/__init__.py
+      - src/uavterrain/core
+      - src/uavterrain/learn
+      - src/uavterrain/report
     params:
       - train
     outs:
@@ -202,7 +165,7 @@ stages:
           cache: false
 
   sim_check:
-    cmd: python -m uavterrain.notebooks sim_check
+    cmd: python -m uavterrain.core.runner sim_check
     deps:
       - notebooks/99_sim_check.py
       - data/raw
@@ -214,14 +177,11 @@ stages:
       - data/patches
       - data/labels.parquet
       - results/cv/metrics.json
-      - src/uavterrain/sim/check.py
-      - src/uavterrain/sim/check_patches.py
-      - src/uavterrain/sim/check_images.py
-      - src/uavterrain/probe.py
-      - src/uavterrain/sim/oracle.py
-      - src/uavterrain/sim/truth.py
-      - src/uavterrain/params.py
-      - src/uavterrain/paths.py
+      - src/uavterrain/__init__.py
+      - src/uavterrain/core
+      - src/uavterrain/learn
+      - src/uavterrain/sim
+      - src/uavterrain/simcheck
     params:
       - sim_check
     outs:

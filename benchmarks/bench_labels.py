@@ -1,6 +1,6 @@
 """Benchmark: the three labels for a whole default-size dataset, against a bare Welch loop.
 
-Times :func:`uavterrain.labels.compute_labels` (every check, all three metrics, smoothing) on
+Times :func:`uavterrain.dataset.labels.compute_labels` (every check, all three metrics, smoothing) on
 5 sessions × ~500 POIs, and a bare ``scipy.signal.welch`` call per POI window over the same IMU
 samples — the ratio is the overhead (or saving) of the stage's batched computation over the
 least one could do for M_z alone. Medians over --repeat runs.
@@ -21,9 +21,9 @@ import pandas as pd
 from scipy import signal
 
 from timing import median_time
-from uavterrain import paths
-from uavterrain.labels import LabelConfig, compute_labels
-from uavterrain.params import load_params
+from uavterrain.core import paths
+from uavterrain.dataset.labels import LabelConfig, compute_labels
+from uavterrain.core.params import load_params
 
 SESSIONS = ("quarry", "trails", "mossy", "gravel", "vegetation")
 DEFAULT_LABELS = {
@@ -55,7 +55,7 @@ def synthetic_dataset(rng: np.random.Generator, pois_per_session: int = 500,
 
 def rtk_pois(session: str, spacing_m: float = 0.30) -> pd.DataFrame:
     """Stand-in POIs: every ``spacing_m`` along the RTK path, >0.6 s from any non-straight odom."""
-    from uavterrain.recordings import read_table
+    from uavterrain.ingest.bags import read_table
 
     rtk, wheel = read_table(session, "rtk"), read_table(session, "wheel_odom")
     xy = rtk[["x", "y"]].to_numpy()
@@ -70,7 +70,7 @@ def rtk_pois(session: str, spacing_m: float = 0.30) -> pd.DataFrame:
 
 
 def data_dataset():
-    from uavterrain.recordings import read_table
+    from uavterrain.ingest.bags import read_table
 
     path = paths.data_dir() / "pois.parquet"
     pois = (pd.read_parquet(path) if path.is_file()

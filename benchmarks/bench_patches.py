@@ -27,11 +27,11 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 
-from uavterrain.patches import PatchesConfig, patch_to_world, world_to_robot
-from uavterrain.patches_uav import drone_ground_map, locate_marker
-from uavterrain.patches_uav import frame_views as uav_views
-from uavterrain.patches_ugv import GroundCamera, RobotPose, ground_camera_transform, ground_to_image
-from uavterrain.patches_ugv import frame_views as ugv_views
+from uavterrain.dataset.patches import PatchesConfig, patch_to_world, world_to_robot
+from uavterrain.dataset.uav import drone_ground_map, locate_marker
+from uavterrain.dataset.uav import frame_views as uav_views
+from uavterrain.dataset.ugv import GroundCamera, RobotPose, ground_camera_transform, ground_to_image
+from uavterrain.dataset.ugv import frame_views as ugv_views
 from uavterrain.sync import make_marker_detector
 
 SECTION = {
@@ -49,7 +49,7 @@ HEADING, SPEED = 0.6, 1.5
 
 def render_run(frames: int, rng: np.random.Generator):
     """Ground and drone frames of a straight run, with the poses and POIs they were made at."""
-    from uavterrain.sim.camera import (
+    from uavterrain.sim.render.camera import (
         apply_sensor,
         body_pose,
         camera_pose,
@@ -59,9 +59,9 @@ def render_run(frames: int, rng: np.random.Generator):
         nadir_pose,
         zed_x_left,
     )
-    from uavterrain.sim.capture import GroundCameraMount
-    from uavterrain.sim.renderer import Scene, prepare_world, render, robot_box
-    from uavterrain.sim.world import flat_world
+    from uavterrain.sim.record.capture import GroundCameraMount
+    from uavterrain.sim.render.renderer import Scene, prepare_world, render, robot_box
+    from uavterrain.sim.world.world import flat_world
 
     world = flat_world(36.0, 0.015)
     noise = ndimage.gaussian_filter(rng.random(world.height_m.shape), 6)

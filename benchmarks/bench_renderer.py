@@ -18,11 +18,11 @@ import time
 import numpy as np
 from scipy import ndimage
 
-from uavterrain.geometry import pixel_rays
-from uavterrain.sim import camera as cam
-from uavterrain.sim import renderer
-from uavterrain.sim.roughness import synthesize_iso8608
-from uavterrain.sim.world import flat_world
+from uavterrain.core.geometry import pixel_rays
+from uavterrain.sim.render import camera as cam
+from uavterrain.sim.render import renderer
+from uavterrain.sim.world.roughness import synthesize_iso8608
+from uavterrain.sim.world.world import flat_world
 
 
 def make_site(seed: int = 0, size_m: float = 36.0, res_m: float = 0.015):

@@ -15,13 +15,13 @@ import time
 from pathlib import Path
 
 from timing import median_time
-from uavterrain.geodesy import enu_offset_origin
-from uavterrain.profiles import profile_params
-from uavterrain.sim.campaign import site_streams
+from uavterrain.core.geodesy import enu_offset_origin
+from uavterrain.core.profiles import profile_params
+from uavterrain.sim.record.campaign import site_streams
 from uavterrain.sim.config import SimConfig
-from uavterrain.sim.proprioception import simulate_proprioception
-from uavterrain.sim.recorder import write_session
-from uavterrain.sim.terrain import build_site_world
+from uavterrain.sim.vehicle.proprioception import simulate_proprioception
+from uavterrain.sim.record.bag import write_session
+from uavterrain.sim.world.terrain import build_site_world
 
 BUDGET_S = 60.0
 

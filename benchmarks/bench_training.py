@@ -1,8 +1,8 @@
 """Benchmark: training throughput of the real data pipeline against the bare network.
 
-*pipeline*: :class:`uavterrain.data.PatchDataset` over the patch store (one random view per POI,
+*pipeline*: :class:`uavterrain.learn.PatchDataset` over the patch store (one random view per POI,
 min-max normalisation, resize when asked), the project's DataLoader and
-:func:`uavterrain.training.run_epoch` with Adam, exactly as the `train` stage runs it.
+:func:`uavterrain.learn.training.run_epoch` with Adam, exactly as the `train` stage runs it.
 *bare*: the same model, optimiser, precision and batch size on random tensors already in memory.
 Both in the same process, alternated, medians over --repeat epochs of --batches batches. The
 ratio pipeline / bare must be ≥ 0.8 (issue 6): data loading may cost at most a fifth.
@@ -24,11 +24,11 @@ import torch
 from torch import nn
 
 from timing import median_time
-from uavterrain import paths
-from uavterrain.data import LabelScaler, PatchDataset
-from uavterrain.model import TerrainPredictor, select_device
-from uavterrain.params import load_params
-from uavterrain.training import autocast, make_loader, run_epoch, to_device
+from uavterrain.core import paths
+from uavterrain.learn import LabelScaler, PatchDataset
+from uavterrain.learn.model import TerrainPredictor, select_device
+from uavterrain.core.params import load_params
+from uavterrain.learn.training import autocast, make_loader, run_epoch, to_device
 
 
 def synthetic_store(n_pois: int, views: int, px: int, rng: np.random.Generator):

@@ -23,21 +23,21 @@
 # tests and the `sim_check` stage read. Physics and sources: `SIM.md`.
 
 # %% tags=["parameters"]
-from uavterrain.params import load_section
+from uavterrain.core.params import load_section
 
 sim = load_section("sim")
 
 # %%
 import pandas as pd
 
-from uavterrain import paths
-from uavterrain.plotting import save_figure, use_style
-from uavterrain.sim.campaign import record_campaign, summarise
-from uavterrain.sim.capture import GroundCameraMount
-from uavterrain.sim.occlusion import measure_site_visibility
+from uavterrain.core import paths
+from uavterrain.core.plotting import save_figure, use_style
+from uavterrain.sim.record.campaign import record_campaign, summarise
+from uavterrain.sim.record.capture import GroundCameraMount
+from uavterrain.sim.render.occlusion import measure_site_visibility
 from uavterrain.sim.plots import plot_signals, plot_sites, plot_two_views, plot_visibility
-from uavterrain.sim.terrain import site_summary
-from uavterrain.sim.truth import project_truth_dir
+from uavterrain.sim.world.terrain import site_summary
+from uavterrain.sim.record.truth import project_truth_dir
 
 use_style()
 records, campus = record_campaign(sim, paths.raw_dir(), project_truth_dir())

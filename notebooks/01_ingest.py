@@ -11,10 +11,10 @@
 # frames) goes to each session's `ingest_report.json` and, combined, to the metric file
 # `results/ingest_report.json`. Bad input (a missing topic, an unreadable bag, stamps stepping
 # back too far, no motion) stops the stage with the session, topic and stamp named; see
-# `uavterrain.recordings` for what is an error and what is counted.
+# `uavterrain.ingest.bags` for what is an error and what is counted.
 
 # %% tags=["parameters"]
-from uavterrain.params import load_section
+from uavterrain.core.params import load_section
 
 ingest = load_section("ingest")
 
@@ -23,9 +23,9 @@ import matplotlib.pyplot as plt
 import pandas as pd
 from IPython.display import display
 
-from uavterrain.ingest_report import report_frame
-from uavterrain.plotting import save_figure, use_style
-from uavterrain.recordings import ingest_sessions
+from uavterrain.ingest.report import report_frame
+from uavterrain.core.plotting import save_figure, use_style
+from uavterrain.ingest.bags import ingest_sessions
 
 reports = ingest_sessions(ingest)
 

@@ -27,11 +27,11 @@
 # transform must explain every board: it is solved jointly over all of them, each board allowed
 # a small in-plane correction (x, y, yaw) held to the tape's stated accuracy. The result, the
 # intrinsics, the reprojection errors, the per-placement spread and the captures skipped go to
-# `data/calibration.yaml` for the patch extraction stage (`uavterrain.calibration` has the
+# `data/calibration.yaml` for the patch extraction stage (`uavterrain.calib.extrinsics` has the
 # details).
 
 # %% tags=["parameters"]
-from uavterrain.params import load_section
+from uavterrain.core.params import load_section
 
 calibration = load_section("calibration")
 
@@ -40,10 +40,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from uavterrain import paths
-from uavterrain.calibration import (Settings, board_transform, calibrate, calibration_document,
+from uavterrain.core import paths
+from uavterrain.calib.extrinsics import (Settings, board_transform, calibrate, calibration_document,
                                     project, read_capture_image, write_calibration)
-from uavterrain.plotting import save_figure, use_style
+from uavterrain.core.plotting import save_figure, use_style
 
 source = "data/raw/calibration"
 result = calibrate(paths.project_path(source), Settings.from_params(calibration))

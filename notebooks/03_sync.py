@@ -33,7 +33,7 @@
 # session that cannot be synchronised is written as failed with its reason.
 
 # %% tags=["parameters"]
-from uavterrain.params import load_section
+from uavterrain.core.params import load_section
 
 sync = load_section("sync")
 
@@ -43,9 +43,9 @@ import numpy as np
 import pandas as pd
 from IPython.display import display
 
-from uavterrain import paths
-from uavterrain.attitude import read_attitude, roll_pitch_from_quaternions, write_attitudes
-from uavterrain.plotting import save_figure, use_style
+from uavterrain.core import paths
+from uavterrain.sync.attitude import read_attitude, roll_pitch_from_quaternions, write_attitudes
+from uavterrain.core.plotting import save_figure, use_style
 from uavterrain.sync import fine_cost, sync_sessions
 
 use_style()

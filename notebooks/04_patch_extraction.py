@@ -20,13 +20,13 @@
 # rate thresholds, with a guard time around every turn and supervisor correction
 # (`patches.pois`). The heading of a POI is its straight stretch's course: the line through the
 # stretch's fixes (one 0.3 m step between noisy fixes would be ±4°); between stretches the
-# robot's heading is the gyro's, bridged onto the courses on both sides (`uavterrain.pois`).
+# robot's heading is the gyro's, bridged onto the courses on both sides (`uavterrain.dataset.pois`).
 #
 # **Ground patches.** Each ZED X frame is projected onto the level plane through base_link with
 # the calibrated extrinsics and that instant's Madgwick roll and pitch (the paper's flat-ground
 # assumption); every POI ahead within `ugv.max_distance_m` with at least `ugv.min_in_view` of its
 # 1.5 m × 1.5 m square in view is cut, aligned with its heading (travel direction up), and kept
-# with its distance from the camera (`uavterrain.patches_ugv`).
+# with its distance from the camera (`uavterrain.dataset.ugv`).
 #
 # **Drone patches.** In each synchronised drone frame the roof marker gives the scale (its
 # perimeter in pixels over 1.4 m) and the robot's heading; the POIs' patches are cut relative to
@@ -36,13 +36,13 @@
 # chooses which patches are cut; both are in the index). The marker's corners are refined
 # beyond ArUco's (whose corners sit 2–4 % inside the square at 4 px per cell, a scale error as
 # large as the height effect) by its outer edges and by aligning its known pattern
-# (`uavterrain.patches_uav`).
+# (`uavterrain.dataset.uav`).
 #
 # Every patch is a 1.5 m square resampled the same way for both views (warped at an integer
 # multiple of its size, then area-averaged), so a patch pixel is the mean of its ground square.
 
 # %% tags=["parameters"]
-from uavterrain.params import load_section
+from uavterrain.core.params import load_section
 
 patches = load_section("patches")
 sync = load_section("sync")
@@ -53,10 +53,10 @@ import numpy as np
 import pandas as pd
 from IPython.display import display
 
-from uavterrain import paths
-from uavterrain.patches import read_patch_array
-from uavterrain.patches_stage import extract_patches
-from uavterrain.plotting import VIEW_COLORS, save_figure, use_style
+from uavterrain.core import paths
+from uavterrain.dataset.patches import read_patch_array
+from uavterrain.dataset.extract import extract_patches
+from uavterrain.core.plotting import VIEW_COLORS, save_figure, use_style
 
 use_style()
 result = extract_patches(patches, sync["marker"])

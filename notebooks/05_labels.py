@@ -39,7 +39,7 @@
 # their `*_raw` values per `poi_id`.
 
 # %% tags=["parameters"]
-from uavterrain.params import load_section
+from uavterrain.core.params import load_section
 
 labels = load_section("labels")
 
@@ -51,11 +51,11 @@ import numpy as np
 import pandas as pd
 from IPython.display import display
 
-from uavterrain import paths
-from uavterrain.labels import (METRICS, LabelConfig, compute_labels, median_by_terrain,
+from uavterrain.core import paths
+from uavterrain.dataset.labels import (METRICS, LabelConfig, compute_labels, median_by_terrain,
                                write_labels)
-from uavterrain.plotting import TERRAIN_COLORS, save_figure, use_style
-from uavterrain.recordings import read_table
+from uavterrain.core.plotting import TERRAIN_COLORS, save_figure, use_style
+from uavterrain.ingest.bags import read_table
 
 use_style()
 config = LabelConfig.from_params(labels)

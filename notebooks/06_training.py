@@ -19,7 +19,7 @@
 # drone (UAV). Each time a POI is drawn, one of its views is picked at random (the paper's
 # viewpoint invariance).
 #
-# **The protocol, as this companion reads the paper** (`uavterrain.crossval`):
+# **The protocol, as this companion reads the paper** (`uavterrain.learn.crossval`):
 #
 # * **Paired POIs.** Only POIs with a UAV view and a UGV view within 5 m of the camera
 #   (`train.crossval.ugv_max_distance_m`, Table I's note) are used, so both views are scored on
@@ -56,7 +56,7 @@
 # per view and metric, every row in both split modes) on a GPU.
 
 # %% tags=["parameters"]
-from uavterrain.params import load_section
+from uavterrain.core.params import load_section
 
 train = load_section("train")
 
@@ -69,9 +69,9 @@ import numpy as np
 import pandas as pd
 from IPython.display import Markdown, display
 
-from uavterrain import paths
-from uavterrain.atomic import staged_folder
-from uavterrain.crossval import (
+from uavterrain.core import paths
+from uavterrain.core.atomic import staged_folder
+from uavterrain.learn.crossval import (
     VIEWS,
     CrossValConfig,
     paired_pois,
@@ -79,10 +79,10 @@ from uavterrain.crossval import (
     run_crossval,
     spatial_fold_draws,
 )
-from uavterrain.model import select_device
-from uavterrain.paper import ABSTRACT_IMPROVEMENT, improvement_per_cell, mean_improvement, table1
-from uavterrain.plotting import VIEW_COLORS, save_figure, use_style
-from uavterrain.probe import (
+from uavterrain.learn.model import select_device
+from uavterrain.report.paper import ABSTRACT_IMPROVEMENT, improvement_per_cell, mean_improvement, table1
+from uavterrain.core.plotting import VIEW_COLORS, save_figure, use_style
+from uavterrain.learn.probe import (
     one_hot,
     patch_statistics,
     probe_over_fold_draws,
@@ -90,7 +90,7 @@ from uavterrain.probe import (
     share_all_below,
     summarise_fold_draws,
 )
-from uavterrain.scoring import (
+from uavterrain.learn.scoring import (
     block_bootstrap_improvement,
     constant_errors,
     error_decomposition,
@@ -101,7 +101,7 @@ from uavterrain.scoring import (
     summarise_folds,
     view_improvement,
 )
-from uavterrain.tables import table1_cells, write_table1
+from uavterrain.report.tables import table1_cells, write_table1
 
 use_style()
 config = CrossValConfig.from_params(train["crossval"])
@@ -427,7 +427,7 @@ display(skill.round(4))
 # ## What did the network learn? Its error, decomposed
 # Per fold, over the held-out POIs, $\mathrm{MSE} = \mathrm{bias}^2 + \mathrm{var}(\hat y) +
 # \mathrm{var}(y) - 2\,\mathrm{cov}(\hat y, y)$, and the constant's is $\mathrm{bias}^2_c +
-# \mathrm{var}(y)$ (`uavterrain.scoring.error_decomposition`). So the network beats the mean
+# \mathrm{var}(y)$ (`uavterrain.learn.scoring.error_decomposition`). So the network beats the mean
 # only where the covariance of its predictions with the labels pays for their variance. Under the
 # random split a held-out POI has training neighbours 0.3 m away on the same ground, so whatever
 # the network learned about *that place* still covaries with the label; under the spatial split

@@ -20,15 +20,15 @@
 # no truth, and it writes "not applicable".
 
 # %% tags=["parameters"]
-from uavterrain.params import load_section
+from uavterrain.core.params import load_section
 
 sim_check = load_section("sim_check")
 
 # %%
 import pandas as pd
 
-from uavterrain import paths
-from uavterrain.sim.check import raise_on_failure, run_checks, write_results
+from uavterrain.core import paths
+from uavterrain.simcheck.checks import raise_on_failure, run_checks, write_results
 
 results = run_checks(paths.ROOT, sim_check["tolerances"])
 write_results(paths.results_dir() / "sim_check.json", results)
@@ -75,7 +75,7 @@ pd.DataFrame(found.get("oracle_floor_visible", []))
 # Does the relief reach the pixels? Per view (UGV by distance from the camera) and terrain: the
 # out-of-fold share of the variance of the visible track curvature (the true-world feature that
 # tracks $M_z$ best, `corr_relief_m_z`) that plain statistics of the rendered patches explain
-# (`uavterrain.sim.check_images`). Near zero: the images barely show what the wheels feel.
+# (`uavterrain.simcheck.relief`). Near zero: the images barely show what the wheels feel.
 
 # %%
 pd.DataFrame(found.get("relief_visibility", []))
@@ -83,10 +83,10 @@ pd.DataFrame(found.get("relief_visibility", []))
 # %% [markdown]
 # Why not: the ground's radiance is albedo times irradiance, so in log units the relief's shading
 # and the painted texture add. Per session and material of the open ground, measured on the
-# full-resolution world at simulation time (`uavterrain.sim.appearance`), their contrast over
+# full-resolution world at simulation time (`uavterrain.sim.render.appearance`), their contrast over
 # 0.1–1 m wavelengths (a wheel's bumps inside one patch): `shading_share` is the relief's part
 # of the variance the camera sees at those scales. The sun stands where it stood for each
-# session's clock and GNSS origin (`uavterrain.sim.solar`); a low morning sun shows more relief.
+# session's clock and GNSS origin (`uavterrain.sim.render.solar`); a low morning sun shows more relief.
 
 # %%
 pd.DataFrame(found.get("appearance_contrast", []))

@@ -29,7 +29,7 @@ train:
     block_m: 5.0
     epochs: 1
     batch_size: 16
-    precision: fp32             # bf16 needs >= 64 px (uavterrain.crossval.BF16_MIN_SIZE_PX)
+    precision: fp32             # bf16 needs >= 64 px (uavterrain.learn.crossval.BF16_MIN_SIZE_PX)
     save_models: none
   bootstrap:
     block_m: 5.0

@@ -6,13 +6,16 @@ no two stages may write the same output.
 
 from __future__ import annotations
 
+import copy
 import re
 from pathlib import Path, PurePosixPath
 
 import pytest
 import yaml
 
-from uavterrain.notebooks import stage_notebook, stage_sections
+from import_graph import import_closure, imported_modules, stage_units
+
+from uavterrain.core.runner import stage_notebook, stage_sections
 
 REPO = Path(__file__).resolve().parents[1]
 STAGES: dict = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
@@ -20,7 +23,6 @@ PARAMS: dict = yaml.safe_load((REPO / "params.yaml").read_text())
 DVC_MANAGED = {"data", "results", "reports", "figures", "tables", "models"}
 
 SECTION_CALL = re.compile(r"load_section\(\s*['\"](\w+)['\"]")
-IMPORT = re.compile(r"^\s*(?:from|import)\s+uavterrain\.([\w.]+)", re.MULTILINE)
 DATA_LITERAL = re.compile(r"['\"]((?:data|results|models)/[\w./-]+)['\"]")
 
 
@@ -37,7 +39,7 @@ def _covered(path: str, entries: list[str]) -> bool:
 @pytest.mark.parametrize("name", STAGES)
 def test_stage_runs_its_notebook_through_the_runner(name: str) -> None:
     stage = STAGES[name]
-    assert stage["cmd"] == f"python -m uavterrain.notebooks {name}"
+    assert stage["cmd"] == f"python -m uavterrain.core.runner {name}"
     notebook = REPO / stage_notebook(stage)
     assert notebook.is_file(), f"{name}: {notebook} missing"
 
@@ -55,17 +57,61 @@ def test_declared_params_exist_and_cover_what_the_notebook_reads(name: str) -> N
     assert read <= set(declared), f"{name} reads undeclared sections {read - set(declared)}"
 
 
+def _src_deps(stage: dict) -> set[str]:
+    return {d for d in stage.get("deps", []) if isinstance(d, str) and d.startswith("src/")}
+
+
+def undeclared_and_unused(stage: dict) -> tuple[set[str], set[str]]:
+    """Package units a stage's notebook runs but does not declare, and declared ones it never
+    runs (see :mod:`import_graph`)."""
+    ran = stage_units(REPO / "src", (REPO / stage_notebook(stage)).read_text())
+    declared = _src_deps(stage)
+    return ran - declared, declared - ran
+
+
 @pytest.mark.parametrize("name", STAGES)
-def test_notebook_imports_and_reads_only_declared_dependencies(name: str) -> None:
+def test_stage_deps_are_exactly_the_package_its_notebook_runs(name: str) -> None:
+    missing, unused = undeclared_and_unused(STAGES[name])
+    assert not missing, f"{name}: the notebook runs {sorted(missing)}, not declared in deps"
+    assert not unused, f"{name}: declares {sorted(unused)}, which its notebook never imports"
+
+
+def test_the_deps_check_catches_a_subpackage_reached_only_transitively() -> None:
+    # `labels` imports uavterrain.dataset, whose patch modules import uavterrain.sync: a stage
+    # that dropped the sync folder would not re-run when the marker code changed
+    stage = copy.deepcopy(STAGES["labels"])
+    assert "src/uavterrain/sync" in stage["deps"]
+    notebook = (REPO / stage_notebook(stage)).read_text()
+    assert "uavterrain.sync" not in notebook  # reached only through another subpackage
+    stage["deps"].remove("src/uavterrain/sync")
+    assert undeclared_and_unused(stage) == ({"src/uavterrain/sync"}, set())
+    stage["deps"].append("src/uavterrain/learn")
+    assert undeclared_and_unused(stage)[1] == {"src/uavterrain/learn"}
+
+
+@pytest.mark.parametrize("name", [n for n in STAGES if n not in ("simulate", "sim_check")])
+def test_pipeline_stages_never_run_the_simulator(name: str) -> None:
+    """DESIGN "Boundaries": only `simulate`, `sim_check` and the tests touch the simulator."""
+    ran = import_closure(REPO / "src", imported_modules((REPO / stage_notebook(STAGES[name])).read_text()))
+    touched = {p.relative_to(REPO / "src").parts[1] for p in ran if len(p.parts) > 1}
+    assert not touched & {"sim", "simcheck"}, f"{name} runs {sorted(touched & {'sim', 'simcheck'})}"
+    notebook = (REPO / stage_notebook(STAGES[name])).read_text()
+    assert "sim_truth" not in notebook
+
+
+def test_no_package_module_outside_the_simulator_reads_its_truth() -> None:
+    package = REPO / "src" / "uavterrain"
+    for path in package.rglob("*.py"):
+        if path.relative_to(package).parts[0] in ("sim", "simcheck"):
+            continue
+        assert "sim_truth" not in path.read_text(), path
+
+
+@pytest.mark.parametrize("name", STAGES)
+def test_notebook_reads_only_declared_files(name: str) -> None:
     stage = STAGES[name]
     deps = [d for d in stage.get("deps", []) if isinstance(d, str)]
     text = (REPO / stage_notebook(stage)).read_text()
-    for module in set(IMPORT.findall(text)):
-        parts = module.split(".")
-        candidates = [f"src/uavterrain/{'/'.join(parts[:k])}" for k in range(1, len(parts) + 1)]
-        files = [c + ".py" for c in candidates] + candidates
-        assert any(_covered(f, deps) for f in files if (REPO / f).exists()), (
-            f"{name}: notebook imports uavterrain.{module} but no dep covers it")
     for literal in set(DATA_LITERAL.findall(text)):
         assert _covered(literal, deps + _outs(stage)), f"{name}: reads {literal}, not a dep/out"
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from uavterrain.profiles import apply_profile
+from uavterrain.core.profiles import apply_profile
 
 REPO = Path(__file__).resolve().parents[1]
 

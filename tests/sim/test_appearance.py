@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from uavterrain.sim.appearance import AppearanceError, appearance_contrast
-from uavterrain.sim.check import appearance_rows
-from uavterrain.sim.renderer import Lighting
-from uavterrain.sim.truth import add_truth_items, write_site_truth
-from uavterrain.sim.world import flat_world
+from uavterrain.sim.render.appearance import AppearanceError, appearance_contrast
+from uavterrain.simcheck.checks import appearance_rows
+from uavterrain.sim.render.renderer import Lighting
+from uavterrain.sim.record.truth import add_truth_items, write_site_truth
+from uavterrain.sim.world.world import flat_world
 
 RES = 0.01
 
@@ -103,7 +103,7 @@ def block_world(height_m: float, res: float = 0.01):
 
 @pytest.mark.parametrize("elevation_deg", [20.0, 35.0, 60.0])
 def test_a_wall_casts_a_shadow_of_height_over_tan_elevation(elevation_deg: float) -> None:
-    from uavterrain.sim.renderer import sun_visibility
+    from uavterrain.sim.render.renderer import sun_visibility
 
     height, res = 0.12, 0.01
     world, x = block_world(height, res)
@@ -119,7 +119,7 @@ def test_a_wall_casts_a_shadow_of_height_over_tan_elevation(elevation_deg: float
 
 
 def test_shadows_darken_the_ground_to_the_sky_light_alone() -> None:
-    from uavterrain.sim.renderer import ground_irradiance
+    from uavterrain.sim.render.renderer import ground_irradiance
 
     world, x = block_world(0.12)
     lighting = Lighting(sun_elevation_deg=30.0, sun_azimuth_deg=0.0)
@@ -132,7 +132,7 @@ def test_shadows_darken_the_ground_to_the_sky_light_alone() -> None:
 
 
 def test_an_overhead_sun_casts_no_shadow_and_a_set_sun_lights_nothing() -> None:
-    from uavterrain.sim.renderer import sun_visibility
+    from uavterrain.sim.render.renderer import sun_visibility
 
     world, _ = block_world(0.3)
     assert sun_visibility(world.height_m, 0.01, np.array([0.0, 0.0, 1.0])).all()
@@ -142,7 +142,7 @@ def test_an_overhead_sun_casts_no_shadow_and_a_set_sun_lights_nothing() -> None:
 # -- the sun of the recording ------------------------------------------------------------------
 
 def elevation_azimuth(unix_s: float, lat: float, lon: float) -> tuple[float, float]:
-    from uavterrain.sim.solar import sun_direction_enu
+    from uavterrain.sim.render.solar import sun_direction_enu
 
     s = sun_direction_enu(unix_s, lat, lon)
     return math.degrees(math.asin(s[2])), math.degrees(math.atan2(s[1], s[0]))
@@ -174,7 +174,7 @@ def test_morning_and_afternoon_mirror_about_the_meridian_and_longitude_shifts_th
 
 
 def test_daylight_refuses_a_sun_below_the_horizon() -> None:
-    from uavterrain.sim.solar import SolarError, daylight
+    from uavterrain.sim.render.solar import SolarError, daylight
 
     light = daylight(1693400000.0, 47.32, -71.15)
     assert light.sun_elevation_deg == pytest.approx(28.2, abs=0.5)
@@ -184,7 +184,7 @@ def test_daylight_refuses_a_sun_below_the_horizon() -> None:
 
 
 def test_a_prepared_worlds_irradiance_gives_the_same_contrast() -> None:
-    from uavterrain.sim.renderer import prepare_world
+    from uavterrain.sim.render.renderer import prepare_world
 
     lighting = Lighting(sun_elevation_deg=40.0, sun_azimuth_deg=0.0)
     world = corrugated_world(0.003, 0.3)

@@ -10,10 +10,10 @@ import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 
-from uavterrain.geodesy import geodetic_to_enu
-from uavterrain.profiles import profile_params
-from uavterrain.sim.campaign import record_campaign
-from uavterrain.sim.truth import read_world
+from uavterrain.core.geodesy import geodetic_to_enu
+from uavterrain.core.profiles import profile_params
+from uavterrain.sim.record.campaign import record_campaign
+from uavterrain.sim.record.truth import read_world
 
 EXPECTED = {  # topic: (message type, nominal rate Hz) — SIM.md "Vehicle and proprioception"
     "/mti30/data": ("sensor_msgs/msg/Imu", 100.0),
@@ -96,7 +96,7 @@ def test_same_seed_same_messages_other_seed_other_world(campaign: Path, tmp_path
 def test_ground_camera_topics_match_the_zed_x_model(campaign: Path) -> None:
     import cv2
 
-    from uavterrain.sim.camera import zed_x_left
+    from uavterrain.sim.render.camera import zed_x_left
 
     scale = profile_params("smoke")["sim"]["scale"]
     camera = zed_x_left(scale)
@@ -138,7 +138,7 @@ def test_drone_video_runs_in_its_own_clock(campaign: Path) -> None:
 
 
 def test_a_night_time_clock_is_refused_before_anything_is_written(tmp_path: Path) -> None:
-    from uavterrain.sim.solar import SolarError
+    from uavterrain.sim.render.solar import SolarError
 
     params = _smoke(["trails"])
     params["robot_start_unix_s"] = 1693440000.0   # 2023-08-31 00:00 UTC: 20:00 at the site
@@ -148,8 +148,8 @@ def test_a_night_time_clock_is_refused_before_anything_is_written(tmp_path: Path
 
 
 def test_each_session_records_the_sun_of_its_clock_and_place(campaign: Path) -> None:
-    from uavterrain.sim.solar import sun_direction_enu
-    from uavterrain.sim.truth import read_truth
+    from uavterrain.sim.render.solar import sun_direction_enu
+    from uavterrain.sim.record.truth import read_truth
 
     truth = read_truth(campaign / "truth", "trails")
     origin = truth["enu_origin"]

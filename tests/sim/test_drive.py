@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from uavterrain.sim.config import DriveConfig
-from uavterrain.sim.drive import DT_S, DriveError, plan_drive
-from uavterrain.sim.world import flat_world
+from uavterrain.sim.vehicle.drive import DT_S, DriveError, plan_drive
+from uavterrain.sim.world.world import flat_world
 
 DRIVE = DriveConfig(speed_mps=1.5, straight_s=40.0, idle_start_s=3.0, idle_end_s=1.5,
                     turn_rate_radps=0.6, accel_mps2=0.6, corrections_per_min=6.0, margin_m=3.0)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavterrain.sim import camera as cam
-from uavterrain.sim.occlusion import (canopy_optical_depth, nadir_visibility, prepare_pair,
+from uavterrain.sim.render import camera as cam
+from uavterrain.sim.render.occlusion import (canopy_optical_depth, nadir_visibility, prepare_pair,
                                       sample_visibility, visibility_curve)
-from uavterrain.sim.world import flat_world
+from uavterrain.sim.world.world import flat_world
 
 
 def uniform_canopy(height_m: float = 0.5, lai: float = 2.0):
@@ -46,7 +46,7 @@ def test_measured_visibility_follows_beer_lambert_and_falls_with_distance() -> N
 
 
 def test_a_sparse_sample_traces_the_same_rays_as_every_nth_pixel_of_the_full_frame() -> None:
-    from uavterrain.sim.renderer import HitKind, render_hits
+    from uavterrain.sim.render.renderer import HitKind, render_hits
 
     w = uniform_canopy()
     rw, rw_bare = prepare_pair(w)

@@ -9,12 +9,12 @@ import pytest
 from scipy import signal
 
 from uavterrain.sim.config import DriveConfig
-from uavterrain.sim.proprioception import (ProprioceptionError, antialias_decimate,
+from uavterrain.sim.vehicle.proprioception import (ProprioceptionError, antialias_decimate,
                                            quaternion_xyzw, rotation_matrices,
                                            simulate_proprioception)
-from uavterrain.sim.roughness import ISO8608_CLASSES, synthesize_iso8608
-from uavterrain.sim.vehicle import G_MPS2, WARTHOG
-from uavterrain.sim.world import flat_world
+from uavterrain.sim.world.roughness import ISO8608_CLASSES, synthesize_iso8608
+from uavterrain.sim.vehicle.warthog import G_MPS2, WARTHOG
+from uavterrain.sim.world.world import flat_world
 
 T0 = 1_693_400_000.0
 DRIVE = DriveConfig(speed_mps=1.5, straight_s=15.0, idle_start_s=3.0, idle_end_s=1.0,

@@ -14,11 +14,11 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from uavterrain.geodesy import geodetic_to_enu
+from uavterrain.core.geodesy import geodetic_to_enu
 from uavterrain.sim.config import GeodeticOrigin
 from uavterrain.sim.records import (BatterySeries, ImuSeries, OdometrySeries, Proprioception,
                                     TrueMotion)
-from uavterrain.sim.recorder import (CAMERA_LATENCY_S, GROUND_CAMERA_FRAME,
+from uavterrain.sim.record.bag import (CAMERA_LATENCY_S, GROUND_CAMERA_FRAME,
                                      GROUND_CAMERA_INFO_TOPIC, GROUND_IMAGE_TOPIC, TOPICS,
                                      BagRecorder, RecorderError, SensorNoise, stamps_to_ns,
                                      write_session)

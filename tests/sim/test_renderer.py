@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from uavterrain.geometry import (pixel_rays, project_points, rotation_from_rpy, se3_inverse,
+from uavterrain.core.geometry import (pixel_rays, project_points, rotation_from_rpy, se3_inverse,
                                  transform_points)
-from uavterrain.sim import camera as cam
-from uavterrain.sim import renderer as rnd
-from uavterrain.sim.renderer import HitKind
-from uavterrain.sim.world import World, flat_world
+from uavterrain.sim.render import camera as cam
+from uavterrain.sim.render import renderer as rnd
+from uavterrain.sim.render.renderer import HitKind
+from uavterrain.sim.world.world import World, flat_world
 
 G = 0.5
 

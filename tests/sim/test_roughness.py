@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from uavterrain.sim.roughness import (ISO8608_CLASSES, N0_CYCLE_PER_M, RoughnessError,
+from uavterrain.sim.world.roughness import (ISO8608_CLASSES, N0_CYCLE_PER_M, RoughnessError,
                                       iso8608_psd, synthesize_iso8608, transect_psd)
 
 RES_M = 0.02

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from uavterrain.sim.campaign import site_streams
+from uavterrain.sim.record.campaign import site_streams
 from uavterrain.sim.config import FOREST_SITES, DriveConfig, WorldConfig
-from uavterrain.sim.proprioception import simulate_proprioception
-from uavterrain.sim.terrain import build_site_world
+from uavterrain.sim.vehicle.proprioception import simulate_proprioception
+from uavterrain.sim.world.terrain import build_site_world
 
 DRIVE = DriveConfig(speed_mps=1.5, straight_s=40.0, idle_start_s=1.0, idle_end_s=0.5,
                     turn_rate_radps=0.8, accel_mps2=1.0, corrections_per_min=1.0, margin_m=3.0)

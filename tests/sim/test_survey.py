@@ -9,10 +9,10 @@ import pandas as pd
 import pytest
 import yaml
 
-from uavterrain.geodesy import geodetic_to_enu
-from uavterrain.sim.camera import mavic_3e
-from uavterrain.sim.survey import SurveyPlan, record_survey
-from uavterrain.sim.world import flat_world
+from uavterrain.core.geodesy import geodetic_to_enu
+from uavterrain.sim.render.camera import mavic_3e
+from uavterrain.sim.record.survey import SurveyPlan, record_survey
+from uavterrain.sim.world.world import flat_world
 
 ORIGIN = (47.34, -71.147, 680.0)
 

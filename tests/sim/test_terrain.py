@@ -10,16 +10,16 @@ import pandas as pd
 import pytest
 from scipy import ndimage
 
-from uavterrain.sim.campus import road_centreline_y
+from uavterrain.sim.world.campus import road_centreline_y
 from uavterrain.sim.config import FOREST_SITES, WorldConfig
-from uavterrain.sim.materials import MATERIAL_INDEX, MATERIALS, material_named
-from uavterrain.sim.objects import Raster
-from uavterrain.sim.roughness import N0_CYCLE_PER_M, iso8608_psd, transect_psd
-from uavterrain.sim.surface import roughness_layer, topography_m
-from uavterrain.sim.terrain import (SITE_RECIPES, TerrainError, build_campus_world,
+from uavterrain.sim.world.materials import MATERIAL_INDEX, MATERIALS, material_named
+from uavterrain.sim.world.objects import Raster
+from uavterrain.sim.world.roughness import N0_CYCLE_PER_M, iso8608_psd, transect_psd
+from uavterrain.sim.world.surface import roughness_layer, topography_m
+from uavterrain.sim.world.terrain import (SITE_RECIPES, TerrainError, build_campus_world,
                                     build_site_world, site_summary)
-from uavterrain.sim.vegetation import SHRUB, TALL_GRASS, block_clumping_index
-from uavterrain.sim.world import LAYERS, World
+from uavterrain.sim.world.vegetation import SHRUB, TALL_GRASS, block_clumping_index
+from uavterrain.sim.world.world import LAYERS, World
 
 TEST_CONFIG = WorldConfig(size_m=24.0, resolution_m=0.04)
 CAMPUS_SIZE = (45.0, 30.0)

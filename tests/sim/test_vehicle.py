@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavterrain.sim.drive import DT_S, PlannedPath
-from uavterrain.sim.vehicle import (G_MPS2, WARTHOG, VehicleError, battery_state,
+from uavterrain.sim.vehicle.drive import DT_S, PlannedPath
+from uavterrain.sim.vehicle.warthog import (G_MPS2, WARTHOG, VehicleError, battery_state,
                                     compute_power_w, compute_wheel_envelopes, equilibrium_state,
                                     integrate_body_dynamics, rigid_wheel_envelope,
                                     simulate_vehicle, vegetation_drag_n)
-from uavterrain.sim.world import flat_world
+from uavterrain.sim.world.world import flat_world
 
 V = WARTHOG
 K, C, M = V.tyre_stiffness_npm, V.tyre_damping_nspm, V.mass_kg

@@ -5,3 +5,7 @@ survey captures) and its ground truth to ``data/sim_truth/``. Pipeline stages 01
 import this package; only tests, the ``simulate`` and ``sim_check`` stages, and the closed-loop part
 of the campus demo do.
 """
+
+__all__ = ["world", "render", "vehicle", "record"]
+
+__all__ = ["world", "render", "vehicle", "record"]

@@ -7,9 +7,9 @@ import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from uavterrain.plotting import TERRAIN_COLORS
-from uavterrain.sim.campaign import SessionRecord
-from uavterrain.sim.world import World
+from uavterrain.core.plotting import TERRAIN_COLORS
+from uavterrain.sim.record.campaign import SessionRecord
+from uavterrain.sim.world.world import World
 
 #: sun direction used for the overview hillshade (ENU, from the south-west, 45° up)
 SUN_ENU = np.array([-0.5, -0.5, 0.7071])
@@ -122,7 +122,7 @@ def read_ground_frame(bag_dir, t_s: float) -> tuple[float, np.ndarray]:
     import cv2
     from rosbags.highlevel import AnyReader
 
-    from uavterrain.sim.recorder import GROUND_IMAGE_TOPIC
+    from uavterrain.sim.record.bag import GROUND_IMAGE_TOPIC
 
     best = None
     with AnyReader([bag_dir]) as reader:

@@ -1,7 +1,7 @@
 """What the simulated sensors measured, as plain arrays, before they become ROS messages.
 
-The vehicle model (``uavterrain.sim.vehicle`` / ``proprioception``) produces these; the recorder
-(``uavterrain.sim.recorder``) turns them into messages. All times are float64 seconds in the robot
+The vehicle model (``uavterrain.sim.vehicle.warthog`` / ``proprioception``) produces these; the recorder
+(``uavterrain.sim.record.bag``) turns them into messages. All times are float64 seconds in the robot
 clock (what the header stamps will carry); all frames follow REP 103/105 (see DESIGN.md).
 """
 

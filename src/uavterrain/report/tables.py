@@ -1,0 +1,169 @@
+"""Table I as the paper prints it, from :func:`uavterrain.learn.scoring.summarise_folds`:
+CSV (tidy, one row per cell), Markdown and LaTeX (booktabs).
+
+Per metric three columns: UGV, UAV (mean ± std over folds) and the constant predictor's RMSE
+(the same for both views: one set of held-out POIs, one training mean). The better view of each
+cell is underlined on the terrain rows and bold on the Whole row, as in the paper.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+METRICS = ("m_z", "m_omega", "m_p")
+METRIC_TEX = {"m_z": r"Vibration ($M_z$)", "m_omega": r"Angular vel.\ ($M_\omega$)",
+              "m_p": r"Power ($M_p$)"}
+METRIC_MD = {"m_z": "M_z", "m_omega": "M_ω", "m_p": "M_p"}
+#: the paper's row order; terrains it does not name follow alphabetically
+PAPER_ROW_ORDER = ("quarry", "trails", "mossy", "gravel", "vegetation")
+
+
+class TableError(ValueError):
+    """The summary cannot be laid out as Table I."""
+
+
+def order_rows(experiments: list[str]) -> list[str]:
+    terrains = [e for e in experiments if e != "whole"]
+    ordered = [t for t in PAPER_ROW_ORDER if t in terrains]
+    ordered += sorted(set(terrains) - set(ordered))
+    return ordered + (["whole"] if "whole" in experiments else [])
+
+
+def table1_cells(summary: pd.DataFrame) -> pd.DataFrame:
+    """Tidy Table I: one row per (split, experiment, metric) with both views, the constant
+    predictor and which view is better (``better``: ``uav``, ``ugv`` or ``tie``)."""
+    needed = ["experiment", "split", "view", "metric", "rmse_mean", "rmse_std", "constant_mean",
+              "folds", "n"]
+    lacking = [c for c in needed if c not in summary.columns]
+    if lacking:
+        raise TableError(f"the summary lacks the columns {lacking}")
+    wide = summary.pivot_table(index=["split", "experiment", "metric"], columns="view",
+                               values=["rmse_mean", "rmse_std", "constant_mean", "n"], dropna=False)
+    if not {"ugv", "uav"} <= set(wide.columns.get_level_values(1)):
+        raise TableError("Table I needs both views")
+    # dropna=False keeps all-NaN spreads, but also invents (split, row) pairs that were not run
+    wide = wide[wide["rmse_mean"].notna().any(axis=1)]
+    out = pd.DataFrame(index=wide.index)
+    for view in ("ugv", "uav"):
+        out[f"{view}_rmse"] = wide[("rmse_mean", view)]
+        out[f"{view}_std"] = wide[("rmse_std", view)]
+    # same held-out POIs and training mean for both views; the mean of the two is exact
+    out["constant_rmse"] = (wide[("constant_mean", "ugv")] + wide[("constant_mean", "uav")]) / 2
+    out["pois"] = wide[("n", "uav")].astype(int)
+    out["better"] = "tie"
+    out.loc[out["uav_rmse"] < out["ugv_rmse"], "better"] = "uav"
+    out.loc[out["ugv_rmse"] < out["uav_rmse"], "better"] = "ugv"
+    out["improvement"] = (out["ugv_rmse"] - out["uav_rmse"]) / out["ugv_rmse"]
+    out = out.reset_index()
+    rank = {e: i for i, e in enumerate(order_rows(out["experiment"].unique().tolist()))}
+    out["_row"] = out["experiment"].map(rank)
+    out["_metric"] = out["metric"].map({m: i for i, m in enumerate(METRICS)})
+    return out.sort_values(["split", "_row", "_metric"]).drop(columns=["_row", "_metric"]) \
+        .reset_index(drop=True)
+
+
+def _row_label(experiment: str, split: str, splits: list[str]) -> str:
+    name = "Whole" if experiment == "whole" else experiment.capitalize()
+    return name if len(splits) == 1 or split == "random" else f"{name} (spatial)"
+
+
+def _value(mean: float, std: float) -> str:
+    std_text = "n/a" if pd.isna(std) else f"{std:.4f}"
+    return f"{mean:.4f} ± {std_text}"
+
+
+def format_markdown(cells: pd.DataFrame, caption: str) -> str:
+    """A Markdown grid: row, then UGV | UAV | const. per metric."""
+    splits = sorted(cells["split"].unique(), key=lambda s: s != "random")
+    header = ["terrain"] + [f"{METRIC_MD[m]} {c}" for m in METRICS for c in ("UGV", "UAV",
+                                                                            "const.")]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for (split, experiment), group in _rows(cells, splits):
+        row = [_row_label(experiment, split, splits)]
+        if experiment == "whole":
+            row[0] = f"**{row[0]}**"
+        for metric in METRICS:
+            cell = group[group["metric"] == metric].iloc[0]
+            for view in ("ugv", "uav"):
+                text = _value(cell[f"{view}_rmse"], cell[f"{view}_std"])
+                if cell["better"] == view:
+                    text = f"**{text}**" if experiment == "whole" else f"<u>{text}</u>"
+                row.append(text)
+            row.append(f"{cell['constant_rmse']:.4f}")
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + f"\n\n{caption}\n"
+
+
+def _rows(cells: pd.DataFrame, splits: list[str]):
+    order = order_rows(cells["experiment"].unique().tolist())
+    for split in splits:
+        for experiment in order:
+            group = cells[(cells["split"] == split) & (cells["experiment"] == experiment)]
+            if len(group):
+                yield (split, experiment), group
+
+
+def _tex_value(mean: float, std: float, style: str | None) -> str:
+    number = f"{mean:.4f}"
+    if style == "underline":
+        number = rf"\underline{{{number}}}"
+    elif style == "bold":
+        number = rf"\mathbf{{{number}}}"
+    std_text = "" if pd.isna(std) else rf"\,\pm\,{std:.4f}"
+    return f"${number}{std_text}$"
+
+
+def format_latex(cells: pd.DataFrame, caption: str, label: str = "tab:training_results") -> str:
+    """A booktabs ``table`` environment (needs ``\\usepackage{booktabs}``)."""
+    splits = sorted(cells["split"].unique(), key=lambda s: s != "random")
+    spec = "@{}l" + "ccc" * len(METRICS) + "@{}"
+    lines = [r"\begin{table*}[tbp]", r"\centering", r"\small", rf"\begin{{tabular}}{{{spec}}}",
+             r"\toprule",
+             " & " + " & ".join(rf"\multicolumn{{3}}{{c}}{{{METRIC_TEX[m]}}}" for m in METRICS)
+             + r" \\",
+             " ".join(rf"\cmidrule(lr){{{2 + 3 * i}-{4 + 3 * i}}}" for i in range(len(METRICS))),
+             "Terrain & " + " & ".join(["UGV & UAV & const."] * len(METRICS)) + r" \\",
+             r"\midrule"]
+    previous_whole = False
+    for (split, experiment), group in _rows(cells, splits):
+        is_whole = experiment == "whole"
+        if is_whole and not previous_whole:
+            lines.append(r"\midrule")
+        name = _row_label(experiment, split, splits)
+        row = [rf"\textbf{{{name}}}" if is_whole else name]
+        for metric in METRICS:
+            cell = group[group["metric"] == metric].iloc[0]
+            for view in ("ugv", "uav"):
+                style = None
+                if cell["better"] == view:
+                    style = "bold" if is_whole else "underline"
+                row.append(_tex_value(cell[f"{view}_rmse"], cell[f"{view}_std"], style))
+            row.append(f"{cell['constant_rmse']:.4f}")
+        lines.append(" & ".join(row) + r" \\")
+        previous_whole = is_whole
+    lines += [r"\bottomrule", r"\end{tabular}", rf"\caption{{{_tex_escape(caption)}}}",
+              rf"\label{{{label}}}", r"\end{table*}"]
+    return "\n".join(lines) + "\n"
+
+
+def _tex_escape(text: str) -> str:
+    for char, escaped in (("%", r"\%"), ("&", r"\&"), ("_", r"\_"), ("#", r"\#")):
+        text = text.replace(char, escaped)
+    return text
+
+
+def write_table1(cells: pd.DataFrame, caption: str, out_dir: Path) -> list[Path]:
+    """``table1.csv``, ``table1.md`` and ``table1.tex`` under ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, text in (("table1.md", format_markdown(cells, caption)),
+                       ("table1.tex", format_latex(cells, caption))):
+        path = out_dir / name
+        path.write_text(text, encoding="utf-8")
+        written.append(path)
+    csv = out_dir / "table1.csv"
+    cells.to_csv(csv, index=False, float_format="%.6f")
+    return [csv, *written]

@@ -1,0 +1,88 @@
+"""Everything that compares the pipeline's outputs with the simulator's truth (the ``sim_check``
+stage). The one package besides the tests that reads ``data/sim_truth``; it says "not applicable"
+when the recordings are not the simulator's.
+"""
+
+from uavterrain.simcheck.checks import (
+    NOT_APPLICABLE,
+    SimCheckError,
+    Check,
+    recordings_are_simulated,
+    check_calibration,
+    check_attitude,
+    check_sync,
+    run_checks,
+    findings,
+    appearance_rows,
+    learned_against_oracle,
+    write_results,
+    raise_on_failure,
+)
+from uavterrain.simcheck.oracle import (
+    METRICS,
+    OBJECT_KINDS,
+    WHEEL_CONTACT_M,
+    RIDGE_ALPHAS,
+    OracleError,
+    extract_patch_features,
+    read_patch_features,
+    RidgeModel,
+    fit_ridge,
+    assign_block_folds,
+    cross_validated_rmse,
+    compute_oracle_floor,
+)
+from uavterrain.simcheck.patch_geometry import (
+    DISTANCE_BINS_M,
+    STEP_M,
+    cast_to_ground,
+    recorded_scale,
+    patch_geometry_report,
+    session_patch_errors,
+)
+from uavterrain.simcheck.relief import (
+    RELIEF_FEATURE,
+    UGV_BINS_M,
+    VIEWS_PER_POI,
+    explained_share,
+    relief_visibility,
+)
+
+__all__ = [
+    "Check",
+    "DISTANCE_BINS_M",
+    "METRICS",
+    "NOT_APPLICABLE",
+    "OBJECT_KINDS",
+    "OracleError",
+    "RELIEF_FEATURE",
+    "RIDGE_ALPHAS",
+    "RidgeModel",
+    "STEP_M",
+    "SimCheckError",
+    "UGV_BINS_M",
+    "VIEWS_PER_POI",
+    "WHEEL_CONTACT_M",
+    "appearance_rows",
+    "assign_block_folds",
+    "cast_to_ground",
+    "check_attitude",
+    "check_calibration",
+    "check_sync",
+    "compute_oracle_floor",
+    "cross_validated_rmse",
+    "explained_share",
+    "extract_patch_features",
+    "findings",
+    "fit_ridge",
+    "learned_against_oracle",
+    "patch_geometry_report",
+    "raise_on_failure",
+    "read_patch_features",
+    "recorded_scale",
+    "recordings_are_simulated",
+    "relief_visibility",
+    "run_checks",
+    "session_patch_errors",
+    "write_results",
+]

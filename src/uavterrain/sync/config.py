@@ -1,0 +1,80 @@
+"""The ``sync`` section of params.yaml, the stage's file names and its error."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+
+VIDEO_FILE, VIDEO_META = "drone/video.mp4", "drone/video.yaml"
+
+
+SYNC_FILE = "sync.yaml"
+
+
+METHOD = ("ArUco marker in ground-registered drone frames (ORB + MAGSAC homography, LK refined, "
+          "height-corrected) aligned over the offset with the RTK track (similarity per window) "
+          "and the gyro heading (constant per window)")
+
+
+class SyncError(RuntimeError):
+    """A drone video cannot be synchronised (missing files, bad parameters, a failed check)."""
+
+
+@dataclass(frozen=True)
+class SyncConfig:
+    """``params.yaml`` ``sync`` (its ``attitude`` part belongs to :mod:`uavterrain.sync.attitude`)."""
+
+    marker_dictionary: str        # cv2.aruco predefined dictionary name
+    marker_id: int
+    marker_side_m: float          # black square, border included
+    marker_height_m: float        # marker plane above the ground at rest
+    upsample: int                 # retry factor for frames where the marker is not found
+    mask_radius_m: float          # ground registration ignores this disc around the marker
+    max_features: int             # ORB features per frame
+    min_inliers: int              # a registration with fewer homography inliers fails
+    keyframe_overlap: float       # a new keyframe when less of the old one stays in view
+    ransac_threshold_m: float     # homography inlier threshold, as a ground distance
+    window_s: float               # each window of the track gets its own similarity
+    coarse_step_s: float          # grid step of the coarse offset search
+    min_speed_mps: float          # marker speed above which a frame counts as moving
+    min_motion_overlap: float     # share of the moving frames an offset must keep in the RTK span
+    min_frames: int               # fewest aligned frames for an estimate
+    max_residual_m: float         # a track channel whose RMS is above this is left out
+    max_heading_residual_deg: float  # likewise for the heading channel
+    max_stderr_s: float           # an estimate less certain than this fails
+    max_ambiguity: float          # best / second-best basin cost above this fails
+
+    @classmethod
+    def from_params(cls, section: Mapping[str, Any]) -> SyncConfig:
+        groups = {"marker": ("dictionary", "id", "side_m", "height_m", "upsample"),
+                  "registration": ("mask_radius_m", "max_features", "min_inliers",
+                                   "keyframe_overlap", "ransac_threshold_m"),
+                  "offset": ("window_s", "coarse_step_s", "min_speed_mps", "min_motion_overlap",
+                             "min_frames", "max_residual_m", "max_heading_residual_deg",
+                             "max_stderr_s", "max_ambiguity")}
+        values: dict[str, Any] = {}
+        for group, keys in groups.items():
+            part = section.get(group) if isinstance(section, Mapping) else None
+            if not isinstance(part, Mapping) or set(part) != set(keys):
+                raise SyncError(f"params sync.{group} must hold exactly {list(keys)}, got {part!r}")
+            for key in keys:
+                name = f"marker_{key}" if group == "marker" and key != "upsample" else key
+                values[name] = part[key]
+        if not hasattr(cv2.aruco, str(values["marker_dictionary"])):
+            raise SyncError(f"params sync.marker.dictionary: no ArUco dictionary "
+                            f"{values['marker_dictionary']!r}")
+        for name, value in values.items():
+            if name == "marker_dictionary":
+                continue
+            integer = name in ("marker_id", "upsample", "max_features", "min_inliers",
+                               "min_frames")
+            kind = int if integer else (int, float)
+            if (isinstance(value, bool) or not isinstance(value, kind)
+                    or not (value >= 0 if name == "marker_id" else value > 0)):
+                what = "an integer" if integer else "a number"
+                raise SyncError(f"params sync: {name} must be {what} > 0, got {value!r}")
+            values[name] = int(value) if integer else float(value)
+        return cls(**values)
