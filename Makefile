@@ -13,9 +13,11 @@ PROFILE ?=
 PYTEST_ARGS ?=
 
 export PATH := $(BIN):$(PATH)
-export MPLBACKEND := Agg
+# Agg only for the processes that draw without a notebook; a stage's kernel draws inline (the
+# runner sets its backend) and `make lab` gets no MPLBACKEND at all, so its figures show
+lint test bench: export MPLBACKEND := Agg
 
-.PHONY: setup repro test bench lab clean-env
+.PHONY: setup repro lint test bench lab clean-env
 
 $(STAMP): environment.txt pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -33,14 +35,23 @@ ifneq ($(PROFILE),)
 endif
 	$(BIN)/dvc repro
 
-test: $(STAMP)
+# ruff (rule sets in pyproject.toml), and pylint's duplicate-code check over the package
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/pylint --rcfile=pyproject.toml src/uavterrain
+
+test: lint
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 bench: $(STAMP)
 	for script in benchmarks/bench_*.py; do $(BIN)/python $$script || exit 1; done
 
+# JupyterLab at the repository root (notebooks/ beside reports/, figures/, tables/), with the
+# project's settings defaults from jupyter/labconfig/ (a notebooks/*.py opens as a notebook):
+# JUPYTER_CONFIG_PATH adds that folder to the search path, the user's own ~/.jupyter still rules
 lab: $(STAMP)
-	$(BIN)/jupyter lab --notebook-dir=notebooks
+	env -u MPLBACKEND JUPYTER_CONFIG_PATH="$(CURDIR)/jupyter$${JUPYTER_CONFIG_PATH:+:$$JUPYTER_CONFIG_PATH}" \
+		$(BIN)/jupyter lab --ServerApp.root_dir="$(CURDIR)"
 
 clean-env:
 	rm -rf $(VENV)

@@ -15,6 +15,7 @@ stages:
       - data/raw
       - data/sim_truth
       - reports/00_simulate.ipynb
+      - reports/00_simulate.html
       - figures/sim_sites.png
       - figures/sim_sites.pdf
       - figures/sim_signals.png
@@ -37,6 +38,7 @@ stages:
     outs:
       - data/interim
       - reports/01_ingest.ipynb
+      - reports/01_ingest.html
       - figures/ingest_topics.png
       - figures/ingest_topics.pdf
     metrics:
@@ -56,6 +58,7 @@ stages:
     outs:
       - data/calibration.yaml
       - reports/02_calibration.ipynb
+      - reports/02_calibration.html
       - figures/calibration.png
       - figures/calibration.pdf
 
@@ -71,10 +74,12 @@ stages:
       - src/uavterrain/sync
     params:
       - sync
+      - robot
     outs:
       - data/attitude
       - data/sync.yaml
       - reports/03_sync.ipynb
+      - reports/03_sync.html
       - figures/attitude.png
       - figures/attitude.pdf
       - figures/sync.png
@@ -98,10 +103,12 @@ stages:
     params:
       - patches
       - sync.marker
+      - robot
     outs:
       - data/pois.parquet
       - data/patches
       - reports/04_patch_extraction.ipynb
+      - reports/04_patch_extraction.html
       - figures/patch_gallery.png
       - figures/patch_gallery.pdf
 
@@ -118,9 +125,11 @@ stages:
       - src/uavterrain/sync
     params:
       - labels
+      - robot
     outs:
       - data/labels.parquet
       - reports/05_labels.ipynb
+      - reports/05_labels.html
       - figures/labels_signals.png
       - figures/labels_signals.pdf
       - figures/labels_distributions.png
@@ -152,6 +161,7 @@ stages:
       - tables/table1.md
       - tables/table1.tex
       - reports/06_training.ipynb
+      - reports/06_training.html
       - figures/train_curves.png
       - figures/train_curves.pdf
       - figures/train_fold_draws.png
@@ -186,6 +196,7 @@ stages:
       - sim_check
     outs:
       - reports/99_sim_check.ipynb
+      - reports/99_sim_check.html
     metrics:
       - results/sim_check.json:
           cache: false

@@ -1,5 +1,5 @@
 # One section per stage; profiles/*.yaml override only the keys that differ.
-# Units are in the key names; sources of the physical values are in ../shared/SIM.md.
+# Units are in the key names; sources of the physical values are in docs/simulator.md.
 
 sim:
   seed: 20240927
@@ -35,11 +35,22 @@ sim:
     altitude_m: 10.0
     clock_offset_max_s: 3.0     # the drone clock's offset to the robot clock, drawn in +-this
 
+robot:                          # the robot as the pipeline knows it (sync, patches, labels read it)
+  footprint_m: [1.52, 1.38]     # body length x width seen from above (Clearpath Warthog)
+  imu_position_m: [0.30, 0.0, 0.55]   # the IMU in base_link (URDF / Warthog deck)
+  marker:                       # the ArUco marker flat on the roof, tracked in the drone video
+    dictionary: DICT_4X4_50
+    id: 0
+    side_m: 0.35                # black square, border included
+    height_m: 0.83              # marker plane above the ground at rest
+    xy_m: [0.0, 0.0]            # marker centre in base_link
+    yaw_deg: 0.0                # direction of the marker's top edge in base_link
+
 ingest:
   min_speed_mps: 0.2            # a session whose wheel speed never exceeds this has no motion: error
   gap_factor: 3.0               # a gap is a stamp interval > gap_factor x the topic's median interval
   backwards_tolerance_s: 0.05   # header stamps stepping back up to this are sorted and counted; more is an error
-  # role -> where the bag keeps it (the Warthog's topics, SIM.md "Vehicle" and "Cameras").
+  # role -> where the bag keeps it (the Warthog's topics, docs/simulator.md "What it records").
   # Field values are dotted attribute paths into the message; a field left out takes the standard
   # layout of its msgtype, so a custom message (e.g. a battery driver's own) only needs its fields
   # named here. `stamp: receive` uses the bag's receive time for header-less messages.
@@ -98,8 +109,7 @@ sync:
     accel_lowpass_hz: 1.0        # zero-phase; vibration is 10-30 Hz (0: off)
     compensate_acceleration: true   # wheel-odom dv/dt, v*wz, lever arm
     odom_smoothing_s: 0.25
-    imu_position_m: [0.30, 0.0, 0.55]   # IMU in base_link (URDF / Warthog deck)
-  marker: {dictionary: DICT_4X4_50, id: 0, side_m: 0.35, height_m: 0.83, upsample: 2}
+  marker: {upsample: 2}         # retry factor for frames where the marker is not found
   registration: {mask_radius_m: 1.6, max_features: 1500, min_inliers: 20,
                  keyframe_overlap: 0.6, ransac_threshold_m: 0.05}
   offset: {window_s: 20.0, coarse_step_s: 0.1, min_speed_mps: 0.3, min_motion_overlap: 0.9,
@@ -126,22 +136,18 @@ patches:
     upcoming_only: true         # only POIs reached after the frame (the path ahead)
   uav:
     scale_method: corrected     # corrected | paper (marker scale taken as ground scale)
-    marker_yaw_deg: 0.0         # marker's top edge direction in base_link
-    marker_xy_m: [0.0, 0.0]     # marker centre in base_link
-    body_size_m: [1.52, 1.38]   # Warthog footprint
-    body_margin_m: 0.05
+    body_margin_m: 0.05         # around robot.footprint_m
     max_covered: 0.0            # share of a patch the body may cover
 
 sim_check:
-  tolerances:                   # issue 4; a session the estimator itself reports failed is listed, not breached
+  tolerances:                   # a session the estimator itself reports failed is listed, not breached
     camera_height_m: 0.01
     camera_angle_deg: 0.3       # pitch and roll
     attitude_rms_deg: 1.0       # roll and pitch, every session
     clock_offset_s: 0.03        # drone clock offset, every session
 
 labels:
-  robot_length_m: 1.52          # Warthog; 2α = robot_length_m / speed_mps = 1.013 s
-  speed_mps: 1.5                # commanded speed (paper Sec. III-A)
+  speed_mps: 1.5                # commanded (paper Sec. III-A); 2α = robot length / speed = 1.013 s
   max_gap_factor: 1.5           # a stream interval > this x its median interval touching W drops the POI
   omega_aggregation: mean       # M_ω = mean over W of ‖(ω_x, ω_y)‖ (or rms)
   vibration:                    # M_z = ln(1 + B), B = ∫ Welch PSD of a_z over band_hz
@@ -158,25 +164,27 @@ labels:
     max_step_s: 1.0             # so does a longer pause (turns, removed corrections)
 
 train:
-  crossval:                     # issue 6; the protocol is read out in notebooks/06_training.py
+  crossval:                     # the protocol: docs/protocol.md and notebooks/06_training.py
     seed: 0
-    folds: 5                    # paper Sec. IV-A
+    folds: 3                    # the paper's 5 (Sec. IV-A) in profiles paper and volume
     validation_fraction: 0.1    # the paper's 90 % / 10 %, cut from each fold's training POIs
     ugv_max_distance_m: 5.0     # Table I: UGV patches within 5 m of the camera
     block_m: 10.0               # spatial split: square blocks of ground per session
-    splits: [random, spatial]
-    spatial_rows: whole         # rows run in the spatial mode: whole | all (paper)
+    splits: [spatial]           # the 6-minute CPU budget: the split results are judged on; the
+                                # paper's random split in profiles paper and volume
+    spatial_rows: all           # rows run in the spatial mode: whole | all
     networks: joint             # joint: one net per view, three outputs | per_metric (paper)
     subset_init: recalibrate    # terrain rows: the fold's Whole net, outputs refitted to the row's
                                 # label units | whole: fine-tuned from it | scratch (paper)
     head_init: mean             # mean: nets trained from scratch start as the constant | random
-    epochs: 2                   # Whole rows; the 7-minute CPU budget of the stage
+    epochs: 2                   # Whole rows; the 6-minute CPU budget of the stage
     subset_epochs: 0            # terrain rows (0: recalibration only, no fine-tuning)
     batch_size: 32
     lr: 1.0e-3                  # peak of the one-cycle schedule
     subset_lr: 1.0e-4           # terrain rows; null: lr. Fine-tuning from Whole at lr undoes it
     schedule: onecycle          # onecycle | constant (paper: one rate, 5e-5)
-    precision: bf16             # bf16 mixed precision (AMX/AVX512-BF16 CPUs, GPUs) | fp32
+    precision: auto             # auto: bf16 mixed precision where native (AVX512-BF16/AMX CPUs,
+                                # bf16 GPUs), else fp32 (emulated bf16: 3-6x slower) | bf16 | fp32
     augment: true               # training patches mirrored left-right / front-back at random
     size_px: null               # null: the stored patch size (patches.patch.size_px)
     weights_path: null          # a local torchvision ResNet18 state dict; never downloaded

@@ -25,13 +25,24 @@ import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from timing import median_time
 from uavterrain.core.geodesy import GeodeticPoint
 from uavterrain.ingest.bags import IngestConfig, read_session, session_source, write_session_tables
-from uavterrain.sim.records import (BatterySeries, ImuSeries, OdometrySeries, Proprioception,
-                                    TrueMotion)
-from uavterrain.sim.record.bag import (GROUND_CAMERA_FRAME, GROUND_CAMERA_INFO_TOPIC,
-                                     GROUND_IMAGE_TOPIC, TOPICS, write_session)
+from uavterrain.sim.record.bag import (
+    GROUND_CAMERA_FRAME,
+    GROUND_CAMERA_INFO_TOPIC,
+    GROUND_IMAGE_TOPIC,
+    TOPICS,
+    write_session,
+)
+from uavterrain.sim.records import (
+    BatterySeries,
+    ImuSeries,
+    OdometrySeries,
+    Proprioception,
+    TrueMotion,
+)
+
+from timing import median_time
 
 ORIGIN = GeodeticPoint(47.3216, -71.1473, 670.0)
 T0_S = 1693400000.0

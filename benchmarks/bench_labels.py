@@ -1,9 +1,9 @@
 """Benchmark: the three labels for a whole default-size dataset, against a bare Welch loop.
 
-Times :func:`uavterrain.dataset.labels.compute_labels` (every check, all three metrics, smoothing) on
-5 sessions × ~500 POIs, and a bare ``scipy.signal.welch`` call per POI window over the same IMU
-samples — the ratio is the overhead (or saving) of the stage's batched computation over the
-least one could do for M_z alone. Medians over --repeat runs.
+Times :func:`uavterrain.dataset.labels.compute_labels` (every check, all three metrics,
+smoothing) on 5 sessions × ~500 POIs, and a bare ``scipy.signal.welch`` call per POI window over
+the same IMU samples — the ratio is the overhead (or saving) of the stage's batched computation
+over the least one could do for M_z alone. Medians over --repeat runs.
 
     .venv/bin/python benchmarks/bench_labels.py [--repeat 5] [--source synthetic|data]
 
@@ -20,20 +20,13 @@ import numpy as np
 import pandas as pd
 from scipy import signal
 
-from timing import median_time
 from uavterrain.core import paths
-from uavterrain.dataset.labels import LabelConfig, compute_labels
 from uavterrain.core.params import load_params
+from uavterrain.dataset.labels import LabelConfig, compute_labels
+
+from timing import median_time
 
 SESSIONS = ("quarry", "trails", "mossy", "gravel", "vegetation")
-DEFAULT_LABELS = {
-    "robot_length_m": 1.52, "speed_mps": 1.5, "max_gap_factor": 1.5, "omega_aggregation": "mean",
-    "vibration": {"band_hz": [1.0, 30.0], "nperseg": 100, "noverlap": 50, "window": "hann",
-                  "detrend": "linear", "integration": "trapezoid"},
-    "smoothing": {"sigma_poi": 0.5, "truncate": 4.0, "max_step_m": 0.45, "max_step_s": 1.0},
-}
-
-
 def synthetic_dataset(rng: np.random.Generator, pois_per_session: int = 500,
                       duration_s: float = 140.0):
     tables, pois = {}, []
@@ -95,8 +88,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--source", choices=("synthetic", "data"), default="synthetic")
     args = parser.parse_args()
-    section = load_params().get("labels", DEFAULT_LABELS)
-    config = LabelConfig.from_params(section)
+    params = load_params()
+    config = LabelConfig.from_params(params["labels"], params["robot"])
     tables, pois = (synthetic_dataset(np.random.default_rng(0)) if args.source == "synthetic"
                     else data_dataset())
     labels_s, _ = median_time(lambda: compute_labels(pois, config, lambda s, n: tables[s][n]),

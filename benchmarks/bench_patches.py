@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 
+from uavterrain.core.params import load_params
 from uavterrain.dataset.patches import PatchesConfig, patch_to_world, world_to_robot
 from uavterrain.dataset.uav import drone_ground_map, locate_marker
 from uavterrain.dataset.uav import frame_views as uav_views
@@ -34,21 +35,14 @@ from uavterrain.dataset.ugv import GroundCamera, RobotPose, ground_camera_transf
 from uavterrain.dataset.ugv import frame_views as ugv_views
 from uavterrain.sync import make_marker_detector
 
-SECTION = {
-    "pois": {"spacing_m": 0.30, "min_speed_mps": 1.0, "max_yaw_rate_radps": 0.03,
-             "smoothing_s": 0.5, "guard_s": 1.0, "min_run_s": 1.0, "max_rtk_sigma_m": 0.10,
-             "gyro_drift_radps": 0.002},
-    "patch": {"size_m": 1.5, "size_px": 64, "max_supersample": 4},
-    "ugv": {"max_distance_m": 10.0, "min_in_view": 0.5, "upcoming_only": True},
-    "uav": {"scale_method": "corrected", "marker_yaw_deg": 0.0, "marker_xy_m": [0.0, 0.0],
-            "body_size_m": [1.52, 1.38], "body_margin_m": 0.05, "max_covered": 0.0},
-}
-MARKER = {"dictionary": "DICT_4X4_50", "id": 0, "side_m": 0.35, "height_m": 0.83, "upsample": 2}
+PARAMS = load_params()  # the default profile's sections, as the stage reads them
+SECTION, MARKER, ROBOT = PARAMS["patches"], PARAMS["sync"]["marker"], PARAMS["robot"]
 HEADING, SPEED = 0.6, 1.5
 
 
 def render_run(frames: int, rng: np.random.Generator):
     """Ground and drone frames of a straight run, with the poses and POIs they were made at."""
+    from uavterrain.sim.record.capture import GroundCameraMount
     from uavterrain.sim.render.camera import (
         apply_sensor,
         body_pose,
@@ -59,7 +53,6 @@ def render_run(frames: int, rng: np.random.Generator):
         nadir_pose,
         zed_x_left,
     )
-    from uavterrain.sim.record.capture import GroundCameraMount
     from uavterrain.sim.render.renderer import Scene, prepare_world, render, robot_box
     from uavterrain.sim.world.world import flat_world
 
@@ -100,7 +93,7 @@ def time_ugv(ground, pois, camera, config) -> tuple[float, int, list[list[np.nda
     # the same patches' homographies, for the bare warps (untimed)
     H_all = []
     by_id = pois.set_index("poi_id")
-    for (image, (x, y, t)), kept in zip(ground, homographies):
+    for (_image, (x, y, _t)), kept in zip(ground, homographies):
         H_ig = ground_to_image(camera.K, ground_camera_transform(camera.T_base_cam, 0.0, 0.0))
         G_w = world_to_robot(x, y, HEADING)
         H_all.append([H_ig @ G_w @ patch_to_world(by_id.loc[p, "x"], by_id.loc[p, "y"], HEADING,
@@ -109,7 +102,7 @@ def time_ugv(ground, pois, camera, config) -> tuple[float, int, list[list[np.nda
 
 
 def time_uav(drone, pois, K, config) -> tuple[float, int, list[list[np.ndarray]]]:
-    detector = make_marker_detector(MARKER["dictionary"])
+    detector = make_marker_detector(ROBOT["marker"]["dictionary"])
     start, count, kept_all = time.perf_counter(), 0, []
     fixes = []
     for image, (x, y, _) in drone:
@@ -122,8 +115,9 @@ def time_uav(drone, pois, K, config) -> tuple[float, int, list[list[np.ndarray]]
     elapsed = time.perf_counter() - start
     by_id = pois.set_index("poi_id")
     H_all = []
-    for fix, (image, (x, y, _)), kept in zip(fixes, drone, kept_all):
-        gmap = drone_ground_map(fix, K, MARKER["side_m"], MARKER["height_m"], "corrected")
+    for fix, (_image, (x, y, _)), kept in zip(fixes, drone, kept_all):
+        gmap = drone_ground_map(fix, K, ROBOT["marker"]["side_m"], ROBOT["marker"]["height_m"],
+                                "corrected")
         R_w = world_to_robot(x, y, HEADING)
         H_all.append([gmap.H_img_robot @ R_w @ patch_to_world(
             by_id.loc[p, "x"], by_id.loc[p, "y"], HEADING, 1.5, config.patch.size_px)
@@ -146,7 +140,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=12)
     args = parser.parse_args()
     cv2.setNumThreads(1)  # a per-frame comparison, not a test of OpenCV's thread pool
-    config = PatchesConfig.from_params(SECTION, MARKER)
+    config = PatchesConfig.from_params(SECTION, MARKER, ROBOT)
     ground, drone, pois, camera, K = render_run(args.frames, np.random.default_rng(0))
     results = {}
     for view, frames, run in (("ugv", ground, lambda: time_ugv(ground, pois, camera, config)),

@@ -6,7 +6,7 @@ The world is a default-profile forest site (36 m at 1.5 cm, ISO 8608 class D rou
 albedo, a third of it under 0.8 m of grass with LAI 2). Frames are the ground camera at the
 robot's front and the drone 10 m above the robot, at the given sim scale. The baseline marches
 the same rays through the bare height field with 160 uniform steps and bilinear lookups, the
-naive approach SIM.md budgets against; it sees no leaves, bodies or texture filtering.
+naive approach docs/simulator.md budgets against; it sees no leaves, bodies or texture filtering.
 """
 
 from __future__ import annotations
@@ -118,8 +118,10 @@ def main() -> None:
           "| numpy 160-step: wall, Mray/s | wall ratio")
     for name, (camera, T) in cams.items():
         rays = camera.width * camera.height
-        t_r, c_r = median_time(lambda: renderer.render(rw, camera, T, scene), args.repeats)
-        t_b, _ = median_time(lambda: numpy_march(world, camera.K, camera.width, camera.height, T),
+        t_r, c_r = median_time(lambda camera=camera, T=T: renderer.render(rw, camera, T, scene),
+                               args.repeats)
+        t_b, _ = median_time(lambda camera=camera, T=T: numpy_march(world, camera.K, camera.width,
+                                                                    camera.height, T),
                              max(1, args.repeats // 2))
         print(f"{name:22s} {camera.width}x{camera.height}: {t_r * 1e3:6.0f} ms "
               f"{rays / t_r / 1e6:5.2f} {rays / c_r / 1e6:5.2f} | {t_b * 1e3:6.0f} ms "

@@ -14,14 +14,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from timing import median_time
 from uavterrain.core.geodesy import enu_offset_origin
 from uavterrain.core.profiles import profile_params
-from uavterrain.sim.record.campaign import site_streams
 from uavterrain.sim.config import SimConfig
-from uavterrain.sim.vehicle.proprioception import simulate_proprioception
 from uavterrain.sim.record.bag import write_session
+from uavterrain.sim.record.campaign import site_streams
+from uavterrain.sim.vehicle.proprioception import simulate_proprioception
 from uavterrain.sim.world.terrain import build_site_world
+
+from timing import median_time
 
 BUDGET_S = 60.0
 
@@ -37,20 +38,22 @@ def main() -> None:
     print(f"{'site':<11}{'world s':>9}{'drive s':>9}{'sim min':>9}{'drive s/min':>12}{'bag s':>7}")
     total = 0.0
     with tempfile.TemporaryDirectory() as tmp:
-        for index, site in enumerate(config.sites):
+        for site in config.sites:
             world_t, world = median_time(
-                lambda: build_site_world(site, config.world, site_streams(config.seed, site)[0]),
+                lambda site=site: build_site_world(site, config.world,
+                                                   site_streams(config.seed, site)[0]),
                 args.repeat)
             drive_t, proprio = median_time(
-                lambda: simulate_proprioception(world, config.drive,
-                                                site_streams(config.seed, site)[1], t0_s=0.0),
+                lambda site=site, world=world: simulate_proprioception(
+                    world, config.drive, site_streams(config.seed, site)[1], t0_s=0.0),
                 args.repeat)
             minutes = (proprio.truth.t[-1] - proprio.truth.t[0]) / 60.0
             origin = enu_offset_origin(config.site_origin, east_m=0.0, north_m=0.0)
             meta = {"session": site, "terrain": site, "site": site, "robot": "bench"}
             bag_t, _ = median_time(
-                lambda: write_session(Path(tmp) / f"{site}_{time.perf_counter_ns()}", meta,
-                                      proprio, origin), args.repeat)
+                lambda site=site, meta=meta, proprio=proprio, origin=origin: write_session(
+                    Path(tmp) / f"{site}_{time.perf_counter_ns()}", meta, proprio, origin),
+                args.repeat)
             total += world_t + drive_t + bag_t
             print(f"{site:<11}{world_t:9.2f}{drive_t:9.2f}{minutes:9.2f}{drive_t / minutes:12.2f}"
                   f"{bag_t:7.2f}")

@@ -5,7 +5,7 @@ min-max normalisation, resize when asked), the project's DataLoader and
 :func:`uavterrain.learn.training.run_epoch` with Adam, exactly as the `train` stage runs it.
 *bare*: the same model, optimiser, precision and batch size on random tensors already in memory.
 Both in the same process, alternated, medians over --repeat epochs of --batches batches. The
-ratio pipeline / bare must be ≥ 0.8 (issue 6): data loading may cost at most a fifth.
+ratio pipeline / bare must be ≥ 0.8: data loading may cost at most a fifth.
 
     .venv/bin/python benchmarks/bench_training.py [--repeat 5] [--batches 12] [--source data]
 
@@ -23,12 +23,13 @@ import pandas as pd
 import torch
 from torch import nn
 
-from timing import median_time
 from uavterrain.core import paths
+from uavterrain.core.params import load_params
 from uavterrain.learn import LabelScaler, PatchDataset
 from uavterrain.learn.model import TerrainPredictor, select_device
-from uavterrain.core.params import load_params
 from uavterrain.learn.training import autocast, make_loader, run_epoch, to_device
+
+from timing import median_time
 
 
 def synthetic_store(n_pois: int, views: int, px: int, rng: np.random.Generator):

@@ -1,7 +1,21 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
+#   kernelspec:
+#     display_name: Python (uavterrain)
+#     language: python
+#     name: uavterrain
+# ---
+
 # %% [markdown]
 # # 01 · Ingest: raw robot recordings → tidy tables
 #
-# Paper Sec. III-A (data collection) and DESIGN.md stage `ingest`. Every session folder of
+# Paper Sec. III-A (data collection) and stage `ingest` of `docs/design.md`. Every session folder of
 # `data/raw/` (a `session.yaml` and a ROS 1 or ROS 2 bag) is read once through the topic map of
 # `params.yaml` (`ingest.topics`: role → topic, message type, field paths), and written to
 # `data/interim/<session>/` as parquet tables with header stamps as the time base `t`:
@@ -12,22 +26,37 @@
 # `results/ingest_report.json`. Bad input (a missing topic, an unreadable bag, stamps stepping
 # back too far, no motion) stops the stage with the session, topic and stamp named; see
 # `uavterrain.ingest.bags` for what is an error and what is counted.
+#
+# Run by the pipeline (`dvc repro ingest`) the notebook gets `recompute=True` and writes all this.
+# Opened in JupyterLab it keeps `recompute = False`: it reads the reports the stage wrote, once DVC
+# says they are current, and writes nothing (`uavterrain.core.stage`).
 
 # %% tags=["parameters"]
 from uavterrain.core.params import load_section
 
+recompute = False  # the runner passes True (see uavterrain.core.stage)
 ingest = load_section("ingest")
+
+# %%
+from uavterrain.core.stage import require_current_or_recompute
+
+recompute = require_current_or_recompute("ingest", recompute)
 
 # %%
 import matplotlib.pyplot as plt
 import pandas as pd
 from IPython.display import display
 
-from uavterrain.ingest.report import report_frame
+from uavterrain.core import paths
 from uavterrain.core.plotting import save_figure, use_style
-from uavterrain.ingest.bags import ingest_sessions
+from uavterrain.ingest.bags import REPORT_FILE, ingest_sessions
+from uavterrain.ingest.report import read_session_report, report_frame
 
-reports = ingest_sessions(ingest)
+if recompute:
+    reports = ingest_sessions(ingest)
+else:  # each session's report, as the stage wrote it beside its tables
+    reports = [read_session_report(path)
+               for path in sorted((paths.data_dir() / "interim").glob(f"*/{REPORT_FILE}"))]
 
 # %% [markdown]
 # ## Per-topic report, per session
@@ -70,4 +99,4 @@ ax_gap.axvline(ingest["gap_factor"], color="k", ls="--", lw=0.8)
 ax_gap.set_xlabel("longest interval / median interval")
 ax_rate.legend(fontsize="small")
 fig.tight_layout()
-written = save_figure(fig, "ingest_topics")
+save_figure(fig, "ingest_topics", write=recompute)

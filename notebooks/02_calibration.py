@@ -4,6 +4,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python (uavterrain)
 #     language: python
@@ -29,28 +31,51 @@
 # intrinsics, the reprojection errors, the per-placement spread and the captures skipped go to
 # `data/calibration.yaml` for the patch extraction stage (`uavterrain.calib.extrinsics` has the
 # details).
+#
+# Run by the pipeline (`dvc repro calibration`) the notebook gets `recompute=True` and writes
+# `data/calibration.yaml` and the figure. Opened in JupyterLab it keeps `recompute = False`: once
+# DVC says the stage is current it reads `data/calibration.yaml` and writes nothing; the boards
+# are still detected (seconds, nothing written) to draw the corners (`uavterrain.core.stage`).
 
 # %% tags=["parameters"]
 from uavterrain.core.params import load_section
 
+recompute = False  # the runner passes True (see uavterrain.core.stage)
 calibration = load_section("calibration")
+
+# %%
+from uavterrain.core.stage import require_current_or_recompute
+
+recompute = require_current_or_recompute("calibration", recompute)
 
 # %%
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+import yaml
 
+from uavterrain.calib.extrinsics import (
+    Settings,
+    board_transform,
+    calibrate,
+    calibration_document,
+    project,
+    read_capture_image,
+    write_calibration,
+)
 from uavterrain.core import paths
-from uavterrain.calib.extrinsics import (Settings, board_transform, calibrate, calibration_document,
-                                    project, read_capture_image, write_calibration)
 from uavterrain.core.plotting import save_figure, use_style
 
 source = "data/raw/calibration"
+target = paths.project_path("data/calibration.yaml")
 result = calibrate(paths.project_path(source), Settings.from_params(calibration))
-document = calibration_document(result, source)
-written = write_calibration(result, paths.project_path("data/calibration.yaml"), source)
-print(f"wrote {written}: {document['captures']['used']} captures used, "
-      f"{document['captures']['skipped']} skipped")
+if recompute:
+    document = calibration_document(result, source)
+    write_calibration(result, target, source)
+else:  # the tables below show what the stage wrote
+    document = yaml.safe_load(target.read_text(encoding="utf-8"))
+print(f"{'wrote' if recompute else 'read'} {target}: {document['captures']['used']} captures "
+      f"used, {document['captures']['skipped']} skipped")
 for skip in document["captures"]["skipped_files"]:
     print(f"  skipped {skip['image']}: {skip['reason']}")
 
@@ -124,7 +149,7 @@ more_handles, more_labels = ax.get_legend_handles_labels()
 fig.legend(handles + more_handles, labels + more_labels, loc="lower center", ncol=3,
            fontsize="x-small", frameon=False)
 fig.tight_layout(rect=(0, 0.07, 1, 1))
-figures = save_figure(fig, "calibration")
+save_figure(fig, "calibration", write=recompute)
 
 # %%
 pd.DataFrame(document["spread"]).T.round(4)

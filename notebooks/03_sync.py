@@ -4,6 +4,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python (uavterrain)
 #     language: python
@@ -13,7 +15,7 @@
 # %% [markdown]
 # # 03 · Sync: the robot's attitude and the drone's clock
 #
-# Paper Sec. III-B and DESIGN.md stage `sync`. Two things every later stage needs:
+# Paper Sec. III-B and stage `sync` of `docs/design.md`. Two things every later stage needs:
 #
 # **Attitude.** The ground-camera patches are projected onto a locally flat ground, which needs
 # the robot's roll and pitch, ${}^G R_T(t)$. As in the paper they come from a Madgwick filter
@@ -31,26 +33,52 @@
 # marker's angle with the gyro's heading, is found to a fraction of a frame
 # (`uavterrain.sync`). Each session reports its standard error, residuals and frame counts; a
 # session that cannot be synchronised is written as failed with its reason.
+#
+# Run by the pipeline (`dvc repro sync`) the notebook gets `recompute=True` and writes all this.
+# Opened in JupyterLab it keeps `recompute = False`: once DVC says the stage is current it reads
+# `data/attitude/` and `data/sync.yaml` and writes nothing; the aligned tracks and cost curves,
+# which only the stage's run holds, are shown as it saved them (`uavterrain.core.stage`).
 
 # %% tags=["parameters"]
 from uavterrain.core.params import load_section
 
+recompute = False  # the runner passes True (see uavterrain.core.stage)
 sync = load_section("sync")
+robot = load_section("robot")
+
+# %%
+from uavterrain.core.stage import require_current_or_recompute
+
+recompute = require_current_or_recompute("sync", recompute)
 
 # %%
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+import yaml
 from IPython.display import display
 
 from uavterrain.core import paths
-from uavterrain.sync.attitude import read_attitude, roll_pitch_from_quaternions, write_attitudes
-from uavterrain.core.plotting import save_figure, use_style
+from uavterrain.core.plotting import save_figure, show_saved_figure, use_style
 from uavterrain.sync import fine_cost, sync_sessions
+from uavterrain.sync.attitude import (
+    attitude_path,
+    interim_sessions,
+    read_attitude,
+    roll_pitch_from_quaternions,
+    write_attitudes,
+)
+from uavterrain.sync.config import SYNC_FILE
 
 use_style()
-attitude_files = write_attitudes(sync["attitude"])
-results = sync_sessions(sync)
+if recompute:
+    attitude_files = write_attitudes(sync["attitude"], robot)
+    results = sync_sessions(sync, robot)
+    table = pd.DataFrame({r.session: r.to_dict() for r in results}).T
+else:  # what the stage wrote: one attitude table per ingested session, and data/sync.yaml
+    attitude_files = {session: attitude_path(session) for session in interim_sessions()}
+    written = yaml.safe_load((paths.data_dir() / SYNC_FILE).read_text(encoding="utf-8"))
+    table = pd.DataFrame(written["sessions"]).T
 
 # %% [markdown]
 # ## Attitude
@@ -65,7 +93,9 @@ for ax, session in zip(axes[:, 0], sessions):
     attitude = read_attitude(session)
     imu = pd.read_parquet(paths.data_dir() / "interim" / session / "imu.parquet")
     wheel = pd.read_parquet(paths.data_dir() / "interim" / session / "wheel_odom.parquet")
-    moving = wheel["t"].iloc[int(np.argmax(np.abs(wheel["v"].to_numpy()) > 0.2))]
+    # the drive starts where the track is first fast enough for the clock estimate to use
+    moving_speed = np.abs(wheel["v"].to_numpy()) > sync["offset"]["min_speed_mps"]
+    moving = wheel["t"].iloc[int(np.argmax(moving_speed))]
     stretch = (attitude["t"] >= moving - 5) & (attitude["t"] <= moving + 35)
     t = attitude["t"][stretch] - moving
     ax.plot(t, np.degrees(attitude["roll_rad"][stretch]), label="roll (Madgwick)")
@@ -79,7 +109,7 @@ for ax, session in zip(axes[:, 0], sessions):
 axes[0, 0].legend(ncol=3, loc="upper right")
 axes[-1, 0].set_xlabel("time since the robot starts to drive (s)")
 fig.tight_layout()
-save_figure(fig, "attitude")
+save_figure(fig, "attitude", write=recompute)
 
 # %% [markdown]
 # ## Drone clock offsets
@@ -88,11 +118,10 @@ save_figure(fig, "attitude")
 # must agree). `failed` rows carry their reason instead of a number.
 
 # %%
-table = pd.DataFrame({r.session: r.to_dict() for r in results}).T
 display(table.drop(columns=["method"]))
-for r in results:
-    if r.status != "ok":
-        print(f"{r.session}: FAILED — {r.reason}")
+for session, row in table.iterrows():
+    if row["status"] != "ok":
+        print(f"{session}: FAILED — {row['reason']}")
 
 # %% [markdown]
 # ## Aligned tracks and cost curves
@@ -101,32 +130,36 @@ for r in results:
 # (1 at the best). Bottom: the fine cost near the minimum, in milliseconds from the estimate.
 
 # %%
-shown = [r for r in results if r.estimate is not None]
-fig, axes = plt.subplots(3, max(len(shown), 1), figsize=(2.4 * max(len(shown), 1), 6.4),
-                         squeeze=False)
-for col, r in enumerate(shown):
-    e, ax_track, ax_coarse, ax_fine = r.estimate, *axes[:, col]
-    ax_track.plot(r.motion.rtk_xy[:, 0], r.motion.rtk_xy[:, 1], color="0.6", lw=0.8)
-    if "track" in e.channels:
-        model = e.channels["track"].model
-        ax_track.plot(model[:, 0], model[:, 1], ".", ms=3, color="C0")
-    ax_track.set_aspect("equal")
-    ax_track.set_title(f"{r.session}: {r.status}\n{e.offset_s:.3f} ± {e.stderr_s * 1e3:.0f} ms",
-                       fontsize=7)
-    ax_track.set_xlabel("east (m)")
-    ax_coarse.semilogy(e.grid_s - e.offset_s, e.grid_cost)
-    ax_coarse.set_xlabel("offset − estimate (s)")
-    d = np.linspace(-0.15, 0.15, 61)
-    ax_fine.plot(d * 1e3, fine_cost(e, r.track, r.motion, e.offset_s + d))
-    ax_fine.axvspan(-e.stderr_s * 1e3, e.stderr_s * 1e3, color="C1", alpha=0.2)
-    ax_fine.set_xlabel("offset − estimate (ms)")
-axes[0, 0].set_ylabel("north (m)")
-axes[1, 0].set_ylabel("coarse cost")
-axes[2, 0].set_ylabel("Σ SSE/σ²")
-fig.tight_layout()
-save_figure(fig, "sync")
+if recompute:
+    shown = [r for r in results if r.estimate is not None]
+    fig, axes = plt.subplots(3, max(len(shown), 1), figsize=(2.4 * max(len(shown), 1), 6.4),
+                             squeeze=False)
+    for col, r in enumerate(shown):
+        e, ax_track, ax_coarse, ax_fine = r.estimate, *axes[:, col]
+        ax_track.plot(r.motion.rtk_xy[:, 0], r.motion.rtk_xy[:, 1], color="0.6", lw=0.8)
+        if "track" in e.channels:
+            model = e.channels["track"].model
+            ax_track.plot(model[:, 0], model[:, 1], ".", ms=3, color="C0")
+        ax_track.set_aspect("equal")
+        ax_track.set_title(f"{r.session}: {r.status}\n"
+                           f"{e.offset_s:.3f} ± {e.stderr_s * 1e3:.0f} ms", fontsize=7)
+        ax_track.set_xlabel("east (m)")
+        ax_coarse.semilogy(e.grid_s - e.offset_s, e.grid_cost)
+        ax_coarse.set_xlabel("offset − estimate (s)")
+        d = np.linspace(-0.15, 0.15, 61)
+        ax_fine.plot(d * 1e3, fine_cost(e, r.track, r.motion, e.offset_s + d))
+        ax_fine.axvspan(-e.stderr_s * 1e3, e.stderr_s * 1e3, color="C1", alpha=0.2)
+        ax_fine.set_xlabel("offset − estimate (ms)")
+    axes[0, 0].set_ylabel("north (m)")
+    axes[1, 0].set_ylabel("coarse cost")
+    axes[2, 0].set_ylabel("Σ SSE/σ²")
+    fig.tight_layout()
+    save_figure(fig, "sync")
+else:  # the tracks and cost curves exist only in the stage's run: the figure it saved
+    show_saved_figure("sync")
 
 # %%
-print("sessions synchronised:", sum(r.status == "ok" for r in results), "of", len(results))
-print(f"tracking + alignment time per session: "
-      f"{', '.join(f'{r.session} {r.seconds:.1f} s' for r in results)}")
+print("sessions synchronised:", int((table["status"] == "ok").sum()), "of", len(table))
+if recompute:
+    print(f"tracking + alignment time per session: "
+          f"{', '.join(f'{r.session} {r.seconds:.1f} s' for r in results)}")

@@ -4,6 +4,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python (uavterrain)
 #     language: python
@@ -13,7 +15,7 @@
 # %% [markdown]
 # # 04 · Points of interest and terrain patches, from the ground and from the drone
 #
-# Paper Sec. III-B and DESIGN.md stage `patches`.
+# Paper Sec. III-B and stage `patches` of `docs/design.md`.
 #
 # **Points of interest.** Every 0.30 m of travelled distance along the RTK path (fixes joined by
 # straight lines), kept only where wheel odometry says the robot drives straight: speed and yaw
@@ -32,36 +34,55 @@
 # perimeter in pixels over 1.4 m) and the robot's heading; the POIs' patches are cut relative to
 # the robot's position, only where wholly in frame and off the robot's body. The marker is
 # 0.83 m above the ground: the paper takes its scale for the ground's; here the ground scale and
-# the robot's ground point are corrected with the range the marker's size implies (`uav.scale_method`
-# chooses which patches are cut; both are in the index). The marker's corners are refined
-# beyond ArUco's (whose corners sit 2–4 % inside the square at 4 px per cell, a scale error as
-# large as the height effect) by its outer edges and by aligning its known pattern
+# the robot's ground point are corrected with the range the marker's size implies
+# (`uav.scale_method` chooses which patches are cut; both are in the index). The marker's corners
+# are refined beyond ArUco's (whose corners sit 2–4 % inside the square at 4 px per cell, a scale
+# error as large as the height effect) by its outer edges and by aligning its known pattern
 # (`uavterrain.dataset.uav`).
 #
 # Every patch is a 1.5 m square resampled the same way for both views (warped at an integer
 # multiple of its size, then area-averaged), so a patch pixel is the mean of its ground square.
+#
+# Run by the pipeline (`dvc repro patches`) the notebook gets `recompute=True` and writes all this.
+# Opened in JupyterLab it keeps `recompute = False`: once DVC says the stage is current it reads
+# `data/pois.parquet` and `data/patches/` and writes nothing (`uavterrain.core.stage`).
 
 # %% tags=["parameters"]
 from uavterrain.core.params import load_section
 
+recompute = False  # the runner passes True (see uavterrain.core.stage)
 patches = load_section("patches")
 sync = load_section("sync")
+robot = load_section("robot")
 
 # %%
+from uavterrain.core.stage import require_current_or_recompute
+
+recompute = require_current_or_recompute("patches", recompute)
+
+# %%
+import json
+
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from IPython.display import display
 
 from uavterrain.core import paths
-from uavterrain.dataset.patches import read_patch_array
-from uavterrain.dataset.extract import extract_patches
 from uavterrain.core.plotting import VIEW_COLORS, save_figure, use_style
+from uavterrain.dataset.extract import extract_patches
+from uavterrain.dataset.patches import SUMMARY_FILE, read_patch_array, read_patch_index
 
 use_style()
-result = extract_patches(patches, sync["marker"])
-pois, index, summary = result.pois, result.index, result.summary
-arrays = {view: read_patch_array(paths.data_dir() / "patches", view) for view in ("ugv", "uav")}
+folder = paths.data_dir() / "patches"
+if recompute:
+    result = extract_patches(patches, sync["marker"], robot)
+    pois, index, summary = result.pois, result.index, result.summary
+else:  # what the stage wrote
+    pois = pd.read_parquet(paths.data_dir() / "pois.parquet")
+    index = read_patch_index(folder)
+    summary = json.loads((folder / SUMMARY_FILE).read_text(encoding="utf-8"))
+arrays = {view: read_patch_array(folder, view) for view in ("ugv", "uav")}
 
 # %% [markdown]
 # ## Counts per terrain and view
@@ -73,8 +94,6 @@ counts = pd.DataFrame({
     "pois": pois.groupby("terrain").size(),
     "ugv views": views[views["view"] == "ugv"].groupby("terrain").size(),
     "uav views": views[views["view"] == "uav"].groupby("terrain").size(),
-    "ugv views <= 5 m": views[(views["view"] == "ugv") & (views["distance_m"] <= 5.0)]
-    .groupby("terrain").size(),
     "pois seen by ugv": views[views["view"] == "ugv"].groupby("terrain")["poi_id"].nunique(),
     "pois seen by uav": views[views["view"] == "uav"].groupby("terrain")["poi_id"].nunique(),
 }).fillna(0).astype(int)
@@ -162,7 +181,7 @@ for row, poi_id in enumerate(chosen):
 for ax in axes.ravel():
     ax.set_xticks([]), ax.set_yticks([])
 fig.tight_layout()
-save_figure(fig, "patch_gallery")
+save_figure(fig, "patch_gallery", write=recompute)
 
 # %% [markdown]
 # ## Ground views by distance
@@ -178,5 +197,6 @@ by_bin = ugv.groupby(pd.cut(ugv["distance_m"], bins), observed=False).agg(
 display(by_bin.round(2))
 
 # %%
-timing = ", ".join(f"{s} {t:.1f}" for s, t in result.seconds.items())
-print(f"POIs: {len(pois)}; views: {summary['views']}; seconds per session: {timing}")
+print(f"POIs: {len(pois)}; views: {summary['views']}")
+if recompute:
+    print("seconds per session:", ", ".join(f"{s} {t:.1f}" for s, t in result.seconds.items()))

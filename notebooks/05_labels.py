@@ -4,6 +4,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python (uavterrain)
 #     language: python
@@ -13,9 +15,9 @@
 # %% [markdown]
 # # 05 · Labels: what the robot felt on each patch
 #
-# Paper Sec. III-C and DESIGN.md stage `labels`. Every point of interest (POI, written by the
-# `patches` stage) gets three self-supervised labels from the robot's proprioception over the
-# window $W = [t - \alpha, t + \alpha]$, $2\alpha$ = robot length / speed (`labels.robot_length_m`,
+# Paper Sec. III-C and stage `labels` of `docs/design.md`. Every point of interest (POI, written by
+# the `patches` stage) gets three self-supervised labels from the robot's proprioception over the
+# window $W = [t - \alpha, t + \alpha]$, $2\alpha$ = robot length / speed (`robot.footprint_m`,
 # `labels.speed_mps`: 1.52 m at 1.5 m/s, 1.01 s):
 #
 # * **vibration** $M_z = \ln(1 + B)$, $B = \int_{1}^{30} S_{a_z}(f)\,df$ the bandpower of the
@@ -37,11 +39,23 @@
 # stream's median), a non-finite sample, or the end of the recording is **dropped and counted**
 # below, never interpolated over. `data/labels.parquet` holds `m_z, m_omega, m_p` (smoothed) and
 # their `*_raw` values per `poi_id`.
+#
+# Run by the pipeline (`dvc repro labels`) the notebook gets `recompute=True` and writes all this.
+# Opened in JupyterLab it keeps `recompute = False`: once DVC says the stage is current it reads
+# `data/labels.parquet` and `results/labels_summary.json` and writes nothing
+# (`uavterrain.core.stage`).
 
 # %% tags=["parameters"]
 from uavterrain.core.params import load_section
 
+recompute = False  # the runner passes True (see uavterrain.core.stage)
 labels = load_section("labels")
+robot = load_section("robot")
+
+# %%
+from uavterrain.core.stage import require_current_or_recompute
+
+recompute = require_current_or_recompute("labels", recompute)
 
 # %%
 import json
@@ -52,19 +66,27 @@ import pandas as pd
 from IPython.display import display
 
 from uavterrain.core import paths
-from uavterrain.dataset.labels import (METRICS, LabelConfig, compute_labels, median_by_terrain,
-                               write_labels)
+from uavterrain.core.contracts import METRICS
 from uavterrain.core.plotting import TERRAIN_COLORS, save_figure, use_style
+from uavterrain.dataset.labels import LabelConfig, compute_labels, median_by_terrain, write_labels
 from uavterrain.ingest.bags import read_table
 
 use_style()
-config = LabelConfig.from_params(labels)
+config = LabelConfig.from_params(labels, robot)
 pois = pd.read_parquet(paths.data_dir() / "pois.parquet")
-result = compute_labels(pois, config, progress=True)
-write_labels(result.labels, paths.data_dir() / "labels.parquet")
-print(f"window 2α = {config.window_s:.4f} s; {len(result.labels)} of {len(pois)} POIs labelled, "
-      f"{len(result.dropped)} dropped")
-display(result.drop_counts() if len(result.dropped) else "no POI dropped")
+summary_path = paths.results_dir() / "labels_summary.json"
+if recompute:
+    result = compute_labels(pois, config, progress=True)
+    write_labels(result.labels, paths.data_dir() / "labels.parquet")
+    poi_labels, drops = result.labels, result.drop_counts()
+else:  # what the stage wrote: the labels, and the dropped POIs its summary counts
+    poi_labels = pd.read_parquet(paths.data_dir() / "labels.parquet")
+    counted = json.loads(summary_path.read_text(encoding="utf-8"))["dropped"]
+    drops = pd.DataFrame([(*key.split("/", 1), n) for key, n in counted.items()],
+                         columns=["session", "reason", "pois"])
+print(f"window 2α = {config.window_s:.4f} s; {len(poi_labels)} of {len(pois)} POIs labelled, "
+      f"{int(drops['pois'].sum())} dropped")
+display(drops if len(drops) else "no POI dropped")
 
 # %% [markdown]
 # ## Raw signals and the metrics made from them (the right side of the paper's Fig. 2)
@@ -74,7 +96,7 @@ display(result.drop_counts() if len(result.dropped) else "no POI dropped")
 # over the window, $M_p / 2\alpha$, to share the axis with $I \cdot V$.
 
 # %%
-labelled = pois.merge(result.labels, on="poi_id").sort_values(["session", "t"])
+labelled = pois.merge(poi_labels, on="poi_id").sort_values(["session", "t"])
 steps = labelled.groupby("session")["t"].diff()
 labelled["run"] = (steps.isna() | (steps > config.smoothing.max_step_s)).cumsum()
 run = labelled[labelled["run"] == labelled["run"].value_counts().idxmax()]
@@ -110,7 +132,7 @@ for ax, (table, values, ylabel, metric, mlabel) in zip(axes, panels):
 axes[0].set_title(f"{session}: {len(shown)} POIs over {span[1] - span[0]:.0f} s", fontsize=9)
 axes[-1].set_xlabel("time (s)")
 fig.tight_layout()
-written = save_figure(fig, "labels_signals")
+save_figure(fig, "labels_signals", write=recompute)
 
 # %% [markdown]
 # ## Label distributions per terrain
@@ -130,26 +152,26 @@ for ax, metric in zip(axes, METRICS):
     ax.set_xticks(range(1, len(terrains) + 1), terrains, rotation=35, ha="right")
     ax.set_title(names[metric], fontsize=9)
 fig.tight_layout()
-written = save_figure(fig, "labels_distributions")
+save_figure(fig, "labels_distributions", write=recompute)
 
 # %% [markdown]
 # ## Medians per terrain
 # Smoothed and raw; `power_w` is $M_p / 2\alpha$, the mean electrical power over a window.
 
 # %%
-medians = median_by_terrain(result.labels, pois)
+medians = median_by_terrain(poi_labels, pois)
 medians["power_w"] = medians["m_p"] / config.window_s
 display(medians.round(4))
-display(median_by_terrain(result.labels, pois, suffix="_raw").round(4))
-summary = {
-    "window_s": config.window_s,
-    "pois": len(pois), "labelled": len(result.labels),
-    "dropped": {f"{r.session}/{r.reason}": int(r.pois) for r in result.drop_counts().itertuples()},
-    "medians": {t: {k: float(v) for k, v in row.items()} for t, row in medians.iterrows()},
-}
-out = paths.results_dir() / "labels_summary.json"
-out.parent.mkdir(parents=True, exist_ok=True)
-out.write_text(json.dumps(summary, indent=2), encoding="utf-8")
+display(median_by_terrain(poi_labels, pois, suffix="_raw").round(4))
+if recompute:
+    summary = {
+        "window_s": config.window_s,
+        "pois": len(pois), "labelled": len(poi_labels),
+        "dropped": {f"{r.session}/{r.reason}": int(r.pois) for r in drops.itertuples()},
+        "medians": {t: {k: float(v) for k, v in row.items()} for t, row in medians.iterrows()},
+    }
+    summary_path.parent.mkdir(parents=True, exist_ok=True)
+    summary_path.write_text(json.dumps(summary, indent=2), encoding="utf-8")
 for terrain in ("vegetation", "mossy"):
     if {terrain, "trails"} <= set(medians.index):
         ratio = medians.loc[terrain, "m_p"] / medians.loc["trails", "m_p"]

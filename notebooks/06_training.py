@@ -4,6 +4,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python (uavterrain)
 #     language: python
@@ -49,7 +51,8 @@
 #   and the bias that makes the sigmoid output the training folds' mean label. PyTorch's default
 #   (`random`, the `paper` profile: the paper names no other) makes the first predictions depend
 #   on the input at random, and a short run keeps part of that spread, which follows no label;
-#   on longer training the start at the mean cost skill (measured in the notes of issue 6).
+#   on longer training the start at the mean cost skill (measured on the `volume` profile,
+#   `docs/results.md`).
 #
 # What the default profile changes to fit its 7-minute CPU budget is stated in the table's
 # caption; the `paper` profile runs the paper's settings (256 px, batch 256, lr 5e-5, one network
@@ -58,55 +61,32 @@
 # %% tags=["parameters"]
 from uavterrain.core.params import load_section
 
+recompute = False  # the runner passes True (see uavterrain.core.stage)
 train = load_section("train")
 
 # %%
-import json
+from uavterrain.core.stage import require_current_or_recompute
+
+recompute = require_current_or_recompute("train", recompute)
+
+# %%
 import time
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from IPython.display import Markdown, display
 
 from uavterrain.core import paths
 from uavterrain.core.atomic import staged_folder
-from uavterrain.learn.crossval import (
-    VIEWS,
-    CrossValConfig,
-    paired_pois,
-    read_crossval_data,
-    run_crossval,
-    spatial_fold_draws,
-)
+from uavterrain.core.plotting import save_figure, use_style
+from uavterrain.learn import crossval, probe, scoring
 from uavterrain.learn.model import select_device
-from uavterrain.report.paper import ABSTRACT_IMPROVEMENT, improvement_per_cell, mean_improvement, table1
-from uavterrain.core.plotting import VIEW_COLORS, save_figure, use_style
-from uavterrain.learn.probe import (
-    one_hot,
-    patch_statistics,
-    probe_over_fold_draws,
-    ratio_to_constant,
-    share_all_below,
-    summarise_fold_draws,
-)
-from uavterrain.learn.scoring import (
-    block_bootstrap_improvement,
-    constant_errors,
-    error_decomposition,
-    paired_errors,
-    score_folds,
-    spatial_blocks,
-    subset_decomposition,
-    summarise_folds,
-    view_improvement,
-)
-from uavterrain.report.tables import table1_cells, write_table1
+from uavterrain.report import figures, metrics, paper, tables
 
 use_style()
-config = CrossValConfig.from_params(train["crossval"])
+config = crossval.CrossValConfig.from_params(train["crossval"])
 device = select_device()
-data = read_crossval_data(paths.data_dir())
+data = crossval.read_crossval_data(paths.data_dir())
 print(f"device {device}; {len(data.pois)} POIs; patches "
       + ", ".join(f"{v} {a.shape}" for v, a in data.arrays.items()))
 
@@ -118,27 +98,20 @@ print(f"device {device}; {len(data.pois)} POIs; patches "
 
 # %%
 started = time.perf_counter()
-with staged_folder(paths.results_dir() / "cv") as out:
-    (out / "models").mkdir()  # a DVC output even when no model is kept
-    result = run_crossval(data, config, device, models_dir=out / "models")
-    result.predictions.to_parquet(out / "predictions.parquet", index=False)
-    result.history.to_csv(out / "history.csv", index=False)
-    result.timings.to_csv(out / "timings.csv", index=False)
-    # one small CSV per Whole curve, for `dvc plots show`
-    (out / "plots").mkdir()
-    for (split, view), curve in result.history[result.history["experiment"] == "whole"] \
-            .groupby(["split", "view"]):
-        wide = curve.pivot_table(index="epoch", columns="fold", values="val_loss")
-        wide.columns = [f"val_loss_fold{f}" for f in wide.columns]
-        wide.reset_index().to_csv(out / "plots" / f"whole_{split}_{view}.csv", index=False)
-    fold_scores = score_folds(result.predictions)
-    summary = summarise_folds(fold_scores)
-    cells = table1_cells(summary)
-    fold_scores.to_csv(out / "fold_scores.csv", index=False)
+if recompute:
+    with staged_folder(paths.results_dir() / "cv") as out:
+        (out / "models").mkdir()  # a DVC output even when no model is kept
+        result = crossval.run_crossval(data, config, device, models_dir=out / "models")
+        crossval.write_crossval_tables(result, out)
+else:
+    result = crossval.read_crossval_result(paths.results_dir() / "cv")
 elapsed = time.perf_counter() - started
+summary = scoring.summarise_folds(scoring.score_folds(result.predictions))
+cells = tables.table1_cells(summary)
 images = int(result.timings["images"].sum())
 print(f"cross-validation: {elapsed:.0f} s, {images} images through the network "
-      f"({images / elapsed:.0f} images/s including data loading and scoring)")
+      f"({images / elapsed:.0f} images/s including data loading and scoring); "
+      f"{result.precision}: {result.precision_reason}")
 display(result.timings.groupby(["experiment", "split", "view"])["seconds"].sum().unstack().round(1))
 
 # %% [markdown]
@@ -148,38 +121,10 @@ display(result.timings.groupby(["experiment", "split", "view"])["seconds"].sum()
 # bold on the Whole row.
 
 # %%
-settings = []
-if config.networks == "joint":
-    settings.append("one network with the three metrics as outputs per view")
-if config.head_init == "mean":
-    settings.append("networks trained from scratch start as the constant predictor (output "
-                    "layer: zero weights, bias at the training mean)")
-if config.spatial_rows == "whole" and "spatial" in config.splits:
-    settings.append("the spatial split on the Whole row only")
-if config.subset_init == "recalibrate":
-    settings.append("terrain rows: their fold's Whole network (never trained on their held-out "
-                    "POIs) with each output recalibrated to the row's label units (logit scale "
-                    "and shift, least squares on the row's training POIs)"
-                    + (f", then fine-tuned for {config.subset_epochs} "
-                       f"epoch{'s' * (config.subset_epochs != 1)} at lr {config.terrain_lr:g}"
-                       if config.subset_epochs else ""))
-elif config.subset_init == "whole":
-    settings.append(f"terrain rows fine-tuned for {config.subset_epochs} "
-                    f"epoch{'s' * (config.subset_epochs != 1)} at lr {config.terrain_lr:g} "
-                    "from their fold's Whole model (never trained on their held-out POIs)")
-elif config.subset_epochs != config.epochs or config.terrain_lr != config.lr:
-    settings.append(f"terrain rows trained for {config.subset_epochs} "
-                    f"epoch{'s' * (config.subset_epochs != 1)} at lr {config.terrain_lr:g}")
 size_px = int(data.arrays["uav"].shape[1]) if config.size_px is None else config.size_px
-caption = (f"Prediction RMSE (normalised labels) from ground (UGV, within "
-           f"{config.ugv_max_distance_m:g} m) and aerial (UAV) patches, {config.folds}-fold "
-           f"cross-validation on {cells['pois'].max()} paired POIs of the simulated campaign; "
-           f"mean ± std over folds; const.: training-mean predictor. Settings: {size_px} px "
-           f"patches, {config.epochs} epoch{'s' * (config.epochs != 1)} (Whole), batch "
-           f"{config.batch_size}, lr "
-           f"{config.lr:g} ({config.schedule}), {config.precision}"
-           + (f"; {'; '.join(settings)}" if settings else "") + ".")
-written = write_table1(cells, caption, paths.project_path("tables"))
+caption = tables.table1_caption(config, size_px, int(cells["pois"].max()), result.precision)
+if recompute:
+    tables.write_table1(cells, caption, paths.project_path("tables"))
 display(Markdown((paths.project_path("tables") / "table1.md").read_text(encoding="utf-8")))
 
 # %% [markdown]
@@ -190,17 +135,17 @@ display(Markdown((paths.project_path("tables") / "table1.md").read_text(encoding
 # a simulator, a CPU budget); the sign and size of the improvement are the claim.
 
 # %%
-paper = table1()
-ours = summary[summary["split"] == "random"].rename(columns={"rmse_mean": "rmse"})
-side = improvement_per_cell(paper).merge(
-    improvement_per_cell(ours), on=["experiment", "metric"], how="outer",
+published = paper.table1()
+ours_split = "random" if "random" in config.splits else config.splits[0]
+ours = summary[summary["split"] == ours_split].rename(columns={"rmse_mean": "rmse"})
+print(f"ours: the {ours_split} split")
+side = paper.improvement_per_cell(published).merge(
+    paper.improvement_per_cell(ours), on=["experiment", "metric"], how="outer",
     suffixes=("_paper", "_ours"))
-side = side.merge(paper.pivot_table(index=["experiment", "metric"], columns="view",
-                                    values="rmse").add_prefix("paper_").reset_index(),
-                  on=["experiment", "metric"], how="left")
-side = side.merge(ours.pivot_table(index=["experiment", "metric"], columns="view",
-                                   values="rmse").add_prefix("ours_").reset_index(),
-                  on=["experiment", "metric"], how="left")
+for name, table in (("paper", published), ("ours", ours)):
+    wide = table.pivot_table(index=["experiment", "metric"], columns="view", values="rmse")
+    side = side.merge(wide.add_prefix(f"{name}_").reset_index(), on=["experiment", "metric"],
+                      how="left")
 display(side.round(4))
 
 # %% [markdown]
@@ -210,23 +155,18 @@ display(side.round(4))
 # so the text's "on average 21.37 % better on all metrics and subsets" does not match its table.
 
 # %%
-terrain_rows = tuple(e for e in paper["experiment"].unique() if e != "whole")
+terrain_rows = tuple(e for e in published["experiment"].unique() if e != "whole")
+our_terrains = tuple(e for e in ours["experiment"].unique() if e != "whole")
+stated = paper.ABSTRACT_IMPROVEMENT
 claims = pd.DataFrame([
-    {"quantity": "mean improvement, Whole row",
-     "paper_stated": ABSTRACT_IMPROVEMENT["whole"],
-     "paper_table": mean_improvement(paper, ("whole",)),
-     "ours": mean_improvement(ours, ("whole",))},
-    {"quantity": "mean improvement, Vegetation row",
-     "paper_stated": ABSTRACT_IMPROVEMENT["vegetation"],
-     "paper_table": mean_improvement(paper, ("vegetation",)),
-     "ours": (mean_improvement(ours, ("vegetation",))
-              if "vegetation" in set(ours["experiment"]) else np.nan)},
-    {"quantity": "mean improvement, the terrain rows' cells",
-     "paper_stated": ABSTRACT_IMPROVEMENT["whole"],
-     "paper_table": mean_improvement(paper, terrain_rows),
-     "ours": mean_improvement(ours, tuple(e for e in ours["experiment"].unique()
-                                          if e != "whole"))},
-])
+    {"quantity": f"mean improvement, {name}", "paper_stated": stated[key],
+     "paper_table": paper.mean_improvement(published, rows),
+     "ours": (paper.mean_improvement(ours, our_rows)
+              if set(our_rows) <= set(ours["experiment"]) else np.nan)}
+    for name, key, rows, our_rows in (
+        ("Whole row", "whole", ("whole",), ("whole",)),
+        ("Vegetation row", "vegetation", ("vegetation",), ("vegetation",)),
+        ("the terrain rows' cells", "whole", terrain_rows, our_terrains))])
 display(claims.style.format({c: "{:.2%}" for c in ("paper_stated", "paper_table", "ours")}))
 
 # %% [markdown]
@@ -234,21 +174,21 @@ display(claims.style.format({c: "{:.2%}" for c in ("paper_stated", "paper_table"
 # For one model and one normalisation, the pooled MSE is the share-weighted mean of the terrain
 # MSEs, so the pooled RMSE lies between the smallest and largest terrain RMSE. The paper's Whole
 # row breaks that bound for UGV $M_z$ only: for UGV $M_\omega$ its 0.0592 lies above Mossy's
-# 0.0490, so the claim (in `SUMMARY.md` and the issue) that it also holds for $M_\omega$ is not
+# 0.0490, so the claim that it also holds for $M_\omega$ is not
 # borne out by the table. One violation suffices: the rows cannot all come from one pooled model
 # under one normalisation. Below: the paper's Whole against its row extremes, then our Whole
 # models scored within each terrain (in the Whole normalisation), whose pooled RMSE recomputed
 # from the terrain shares matches the direct one and lies between the terrain RMSEs.
 
 # %%
-paper_wide = paper.pivot_table(index=["metric", "view"], columns="experiment", values="rmse")
+paper_wide = published.pivot_table(index=["metric", "view"], columns="experiment",
+                                   values="rmse")
 bound = pd.DataFrame({"paper_whole": paper_wide["whole"],
                       "min_terrain_row": paper_wide[list(terrain_rows)].min(axis=1),
                       "max_terrain_row": paper_wide[list(terrain_rows)].max(axis=1)})
 bound["whole_below_every_row"] = bound["paper_whole"] < bound["min_terrain_row"]
 display(bound)
-decomposition = subset_decomposition(result.predictions)
-display(decomposition[decomposition["split"] == "random"].round(4))
+display(scoring.subset_decomposition(result.predictions).round(4))
 
 # %% [markdown]
 # ## Random against spatial split (Whole row)
@@ -260,11 +200,12 @@ display(decomposition[decomposition["split"] == "random"].round(4))
 # prediction and label, averaged over folds.
 
 # %%
-whole = summary[summary["experiment"] == "whole"]
-correlation = (error_decomposition(result.predictions[result.predictions["experiment"] == "whole"])
+whole_predictions = result.predictions[result.predictions["experiment"] == "whole"]
+correlation = (scoring.error_decomposition(whole_predictions)
                .groupby(["split", "view", "metric"])["correlation"].mean().rename("corr")
                .reset_index())
-whole = whole.merge(correlation, on=["split", "view", "metric"])
+whole = summary[summary["experiment"] == "whole"].merge(correlation,
+                                                       on=["split", "view", "metric"])
 display(whole.pivot_table(index=["metric", "view"], columns="split",
                           values=["rmse_mean", "constant_mean", "terrain_mean",
                                   "ratio_to_constant", "corr"]).round(4))
@@ -280,39 +221,15 @@ display(whole.pivot_table(index=["metric", "view"], columns="split",
 # carry little information about that label that transfers to new ground.
 
 # %%
-whole_rows = result.predictions[(result.predictions["experiment"] == "whole")
-                                & (result.predictions["metric"] == "m_z")
-                                & (result.predictions["view"] == "uav")]
-probe = []
-labels_by_poi = data.labels.set_index("poi_id")
-stats_by_view = {}
-for view in ("ugv", "uav"):
-    rows = data.index[data.index["view"] == view]
-    if view == "ugv":
-        rows = rows[rows["distance_m"] <= config.ugv_max_distance_m]
-    rows = rows.sort_values("row").groupby("poi_id").head(3)  # the views of a POI differ little
-    stats = pd.DataFrame(patch_statistics(data.arrays[view][rows["row"].to_numpy()]),
-                         index=rows["poi_id"].to_numpy()).groupby(level=0).mean()
-    stats_by_view[view] = stats
-    for split, split_rows in whole_rows.groupby("split"):
-        ids = split_rows["poi_id"].to_numpy()
-        position = pd.Series(np.arange(len(ids)), index=ids)
-        held = [position[g["poi_id"]].to_numpy() for _, g in split_rows.groupby("fold")]
-        terrain = one_hot(split_rows["terrain"])
-        inputs = {"statistics": stats.loc[ids].to_numpy(),
-                  "statistics + terrain": np.column_stack([stats.loc[ids].to_numpy(), terrain]),
-                  "terrain only": terrain}
-        for metric in ("m_z", "m_omega", "m_p"):
-            y = labels_by_poi.loc[ids, metric].to_numpy()
-            for name, features in inputs.items():
-                probe.append({"view": view, "split": split, "metric": metric, "probe": name,
-                              "ratio_to_constant": ratio_to_constant(features, y, held)})
-probe = pd.DataFrame(probe)
+labels_by_poi = data.labels.set_index("poi_id")[["m_z", "m_omega", "m_p"]]
+stats = probe.poi_statistics(data.index, data.arrays, config.ugv_max_distance_m)
+held_out = whole_predictions[(whole_predictions["metric"] == "m_z")
+                             & (whole_predictions["view"] == "uav")]
 network = whole.assign(probe="ResNet18")[["view", "split", "metric", "probe",
                                           "ratio_to_constant"]]
-display(pd.concat([probe, network]).pivot_table(index=["split", "metric", "probe"],
-                                                columns="view", values="ratio_to_constant")
-        .round(3))
+probes = pd.concat([probe.probe_on_folds(held_out, stats, labels_by_poi), network])
+display(probes.pivot_table(index=["split", "metric", "probe"], columns="view",
+                           values="ratio_to_constant").round(3))
 
 # %% [markdown]
 # ## How much does the partition decide? The probes over other fold draws
@@ -326,60 +243,30 @@ display(pd.concat([probe, network]).pivot_table(index=["split", "metric", "probe
 # `accuracy` on held-out ground); and the true terrain (what recognising it every time would
 # score). Per cell: median ratio to the constant over the draws, its 10–90 % range, the share of
 # draws below 1; then the share of draws in which *all six* Whole cells (three metrics, two
-# views) are below the constant, the form of the spatial criterion of issue 6.
+# views) are below the constant, the strictest form of the spatial criterion.
 
 # %%
-draw_params = train["probe"]
-pois = paired_pois(data, config.ugv_max_distance_m)
-paired = pois["poi_id"].tolist()
-draws = spatial_fold_draws(pois, config, draw_params["fold_draws"])
-paired_labels = labels_by_poi.loc[paired, ["m_z", "m_omega", "m_p"]]
-paired_terrain = one_hot(pois["terrain"])
-over_draws = pd.concat([
-    probe_over_fold_draws({"statistics": stats_by_view[view].loc[paired].to_numpy(),
-                           "terrain (true)": paired_terrain}, paired_labels, draws,
-                          recognise={"statistics": stats_by_view[view].loc[paired].to_numpy()},
-                          terrains=pois["terrain"].to_numpy()).assign(view=view)
-    for view in VIEWS], ignore_index=True)
-draw_summary = summarise_fold_draws(over_draws, by=("input", "metric", "view"))
+pois = crossval.paired_pois(data, config.ugv_max_distance_m)
+draws = crossval.spatial_fold_draws(pois, config, train["probe"]["fold_draws"],
+                                     data.patch_size_m)
+over_draws = probe.probe_fold_draws_by_view(stats, pois, labels_by_poi, draws)
+draw_summary = probe.summarise_fold_draws(over_draws, by=("input", "metric", "view"))
 display(draw_summary.pivot_table(index=["input", "metric"], columns="view",
                                  values=["median", "p10", "p90", "share_below_1"]).round(3))
 recognition = over_draws.dropna(subset=["accuracy"]).groupby("view")["accuracy"].agg(
     ["median", "min", "max"])
 display(recognition.round(3).rename_axis("terrain recognised from the statistics, held out"))
-criterion_share = share_all_below(over_draws)
+criterion_share = probe.share_all_below(over_draws)
 network_cells = whole[whole["split"] == "spatial"]
 network_meets = bool((network_cells["rmse_mean"] < network_cells["constant_mean"]).all())
 display(Markdown(
-    f"Share of {draw_params['fold_draws']} spatial partitions in which all six Whole cells are "
-    "below the constant: " + ", ".join(f"{name} {share:.0%}" for name, share
-                                        in criterion_share.items())
+    f"Share of {len(draws)} spatial partitions in which all six Whole cells are below the "
+    "constant: " + ", ".join(f"{name} {share:.0%}" for name, share in criterion_share.items())
     + f". The networks, on draw 0 only: {'all six below' if network_meets else 'not all six'}."))
 
 # %%
-fig, axes = plt.subplots(1, 3, figsize=(7.2, 2.6))
-readers = ["statistics", "statistics -> terrain", "terrain (true)"]
-for ax, metric in zip(axes, ("m_z", "m_omega", "m_p")):
-    for i, reader in enumerate(readers):
-        for j, view in enumerate(VIEWS):
-            ratios = over_draws[(over_draws["input"] == reader) & (over_draws["metric"] == metric)
-                                & (over_draws["view"] == view)]["ratio_to_constant"]
-            x = i + (j - 0.5) * 0.3
-            ax.plot(np.full(len(ratios), x), ratios, "o", ms=2.5, alpha=0.6,
-                    color=VIEW_COLORS[view], label=view.upper() if (i, metric) == (0, "m_z")
-                    else None)
-    for j, view in enumerate(VIEWS):
-        cell = network_cells[(network_cells["metric"] == metric) & (network_cells["view"] == view)]
-        ax.plot(3 + (j - 0.5) * 0.3, float(cell["ratio_to_constant"].iloc[0]), "*", ms=7,
-                color=VIEW_COLORS[view])
-    ax.axhline(1.0, color="0.3", lw=0.8, ls="--")
-    ax.set_xticks(range(4), ["probe", "recognised\nterrain", "true\nterrain",
-                             "ResNet18\n(draw 0)"], fontsize=7)
-    ax.set_title({"m_z": "$M_z$", "m_omega": "$M_\\omega$", "m_p": "$M_p$"}[metric], fontsize=9)
-axes[0].set_ylabel("RMSE / constant's (spatial, Whole)")
-axes[0].legend(fontsize=7)
-fig.tight_layout()
-save_figure(fig, "train_fold_draws")
+save_figure(figures.plot_fold_draws(over_draws, network_cells), "train_fold_draws",
+            write=recompute)
 
 # %% [markdown]
 # ## Is the aerial view better? A paired interval
@@ -392,15 +279,11 @@ save_figure(fig, "train_fold_draws")
 
 # %%
 boot = train["bootstrap"]
-blocks = spatial_blocks(data.pois, boot["block_m"])
-rng = np.random.default_rng(boot["seed"])
-intervals = []
-for split in config.splits:
-    for metric in ("m_z", "m_omega", "m_p"):
-        errors = paired_errors(result.predictions, "whole", split, metric)
-        intervals.append({"split": split, "metric": metric, **block_bootstrap_improvement(
-            errors, blocks, boot["n_boot"], rng, boot["level"])})
-intervals = pd.DataFrame(intervals)
+blocks = scoring.spatial_blocks(data.pois, boot["block_m"])
+intervals, skill = scoring.bootstrap_whole_row(result.predictions, blocks, config.splits,
+                                               boot["n_boot"],
+                                               np.random.default_rng(boot["seed"]),
+                                               boot["level"])
 display(intervals.round(4))
 
 # %% [markdown]
@@ -411,16 +294,6 @@ display(intervals.round(4))
 # straddles 0 means five folds of this campaign cannot tell the network from the mean.
 
 # %%
-skill = []
-for split in config.splits:
-    for view in VIEWS:
-        for metric in ("m_z", "m_omega", "m_p"):
-            errors = constant_errors(result.predictions, "whole", split, metric, view)
-            skill.append({"split": split, "view": view, "metric": metric,
-                          **block_bootstrap_improvement(errors, blocks, boot["n_boot"], rng,
-                                                        boot["level"],
-                                                        columns=("constant", "network"))})
-skill = pd.DataFrame(skill).rename(columns={"improvement": "skill"})
 display(skill.round(4))
 
 # %% [markdown]
@@ -439,19 +312,9 @@ display(skill.round(4))
 # driving.
 
 # %%
-whole_predictions = result.predictions[result.predictions["experiment"] == "whole"]
-# the terrain mean is fitted on the fold's training POIs, the same for both views: shown once
-by_terrain = whole_predictions[whole_predictions["view"] == "uav"]
-decomposition = pd.concat([
-    error_decomposition(whole_predictions).assign(predictor="ResNet18"),
-    error_decomposition(by_terrain.assign(prediction=by_terrain["terrain_mean"]))
-    .assign(predictor="terrain mean", view="either")], ignore_index=True)
-decomposition["bias2_excess"] = decomposition["bias2"] - decomposition["bias2_constant"]
-decomposition["two_cov"] = 2.0 * decomposition["covariance"]
+decomposition = scoring.whole_row_decomposition(result.predictions)
 parts = ["excess", "bias2_excess", "var_prediction", "two_cov"]
-decomposition_mean = decomposition.groupby(["split", "metric", "predictor", "view"])[
-    parts + ["correlation"]].mean()
-shown = decomposition_mean.copy()
+shown = decomposition.copy()
 shown[parts] *= 1e3
 display(shown.round(3).rename(columns={c: f"{c} ×1e3" for c in parts}))
 
@@ -460,21 +323,8 @@ display(shown.round(3).rename(columns={c: f"{c} ×1e3" for c in parts}))
 # Validation loss (MSE, normalised labels) per epoch and fold; the marked epoch is the one kept.
 
 # %%
-curves = result.history[result.history["experiment"] == "whole"]
-fig, axes = plt.subplots(1, len(config.splits), figsize=(3.6 * len(config.splits), 2.8),
-                         squeeze=False, sharey=True)
-for ax, split in zip(axes[0], config.splits):
-    for (view, fold), curve in curves[curves["split"] == split].groupby(["view", "fold"]):
-        ax.plot(curve["epoch"], curve["val_loss"], "-", color=VIEW_COLORS[view], lw=0.9,
-                alpha=0.8, label=view.upper() if fold == 0 else None)
-        best = curve.loc[curve["val_loss"].idxmin()]
-        ax.plot(best["epoch"], best["val_loss"], "o", color=VIEW_COLORS[view], ms=3)
-    ax.set_title(f"Whole, {split} split", fontsize=9)
-    ax.set_xlabel("epoch")
-axes[0, 0].set_ylabel("validation MSE")
-axes[0, 0].legend(fontsize=7)
-fig.tight_layout()
-written = save_figure(fig, "train_curves")
+save_figure(figures.plot_validation_curves(result.history, config.splits), "train_curves",
+            write=recompute)
 
 # %% [markdown]
 # ## Metrics for DVC
@@ -484,54 +334,16 @@ written = save_figure(fig, "train_curves")
 # spatial partitions; the time the stage took.
 
 # %%
-def nested(table: pd.DataFrame) -> dict:
-    out: dict = {}
-    for row in table.itertuples():
-        cell = out.setdefault(row.split, {}).setdefault(row.experiment, {}) \
-            .setdefault(row.view, {})
-        cell[row.metric] = {"rmse": float(row.rmse_mean),
-                            "rmse_std": None if pd.isna(row.rmse_std) else float(row.rmse_std),
-                            "constant": float(row.constant_mean),
-                            "terrain_mean": float(row.terrain_mean), "folds": int(row.folds)}
-    return out
-
-
-improvements = view_improvement(summary)
-metrics = {
-    "rmse": nested(summary),
-    "improvement": {s: {e: {m: float(v) for m, v in g.set_index("metric")["improvement"].items()}
-                        for e, g in group.groupby("experiment")}
-                    for s, group in improvements.groupby("split")},
-    "mean_improvement_whole": {s: float(g[g["experiment"] == "whole"]["improvement"].mean())
-                               for s, g in improvements.groupby("split")},
-    "bootstrap": {f"{r.split}/{r.metric}": {"improvement": r.improvement, "ci_low": r.ci_low,
-                                            "ci_high": r.ci_high,
-                                            "share_not_better": r.share_not_better}
-                  for r in intervals.itertuples()},
-    "skill_over_constant": {f"{r.split}/{r.view}/{r.metric}": {
-        "skill": r.skill, "ci_low": r.ci_low, "ci_high": r.ci_high,
-        "share_not_better": r.share_not_better} for r in skill.itertuples()},
-    "error_decomposition": {f"{split}/{view}/{metric}": {
-        "correlation": float(r["correlation"]), "excess": float(r["excess"]),
-        "var_prediction": float(r["var_prediction"]), "two_cov": float(r["two_cov"])}
-        for (split, metric, _, view), r in decomposition_mean.xs(
-            "ResNet18", level="predictor", drop_level=False).iterrows()},
-    "fold_draws": {
-        "draws": int(draw_params["fold_draws"]),
-        "share_all_six_below_constant": {name: float(v) for name, v in criterion_share.items()},
-        "recognition_accuracy_median": {view: float(r["median"])
-                                        for view, r in recognition.iterrows()},
-        "cells": {f"{r.input}/{r.view}/{r.metric}": {
-            "median": float(r.median), "p10": float(r.p10), "p90": float(r.p90),
-            "share_below_1": float(r.share_below_1)} for r in draw_summary.itertuples()}},
-    "timing": {"seconds": elapsed, "images": images, "device": device.type},
-}
-(paths.results_dir() / "cv" / "metrics.json").write_text(json.dumps(metrics, indent=2),
-                                                         encoding="utf-8")
+document = metrics.training_metrics(
+    summary, scoring.view_improvement(summary), intervals, skill, decomposition,
+    metrics.fold_draw_metrics(len(draws), criterion_share, recognition, draw_summary),
+    {"seconds": elapsed, "images": images, "device": device.type,
+     "precision": result.precision, "precision_reason": result.precision_reason})
+if recompute:
+    metrics.write_metrics(document, paths.results_dir() / "cv" / "metrics.json")
 for split, cells_of_split in whole.groupby("split"):
-    below = cells_of_split[cells_of_split["rmse_mean"] < cells_of_split["constant_mean"]]
-    print(f"{split} split: the Whole row is below the constant predictor in {len(below)} of "
-          f"{len(cells_of_split)} cells"
-          + ("" if len(below) == len(cells_of_split) else ": not in "
-             + ", ".join(f"{r.view} {r.metric}" for r in cells_of_split.itertuples()
-                         if r.rmse_mean >= r.constant_mean)))
+    above = [f"{r.view} {r.metric}" for r in cells_of_split.itertuples()
+             if r.rmse_mean >= r.constant_mean]
+    print(f"{split} split: the Whole row is below the constant predictor in "
+          f"{len(cells_of_split) - len(above)} of {len(cells_of_split)} cells"
+          + (f": not in {', '.join(above)}" if above else ""))

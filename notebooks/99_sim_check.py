@@ -4,6 +4,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python (uavterrain)
 #     language: python
@@ -18,20 +20,37 @@
 # chessboard captures, the Madgwick roll and pitch, the drone's clock offset. The stage fails when
 # an error exceeds its tolerance (`params.yaml`, section `sim_check`). On real recordings there is
 # no truth, and it writes "not applicable".
+#
+# Run by the pipeline (`dvc repro sim_check`) the notebook gets `recompute=True` and writes
+# `results/sim_check.json`. Opened in JupyterLab it keeps `recompute = False`: once DVC says the
+# stage is current it reads that file and writes nothing (`uavterrain.core.stage`).
 
 # %% tags=["parameters"]
 from uavterrain.core.params import load_section
 
+recompute = False  # the runner passes True (see uavterrain.core.stage)
 sim_check = load_section("sim_check")
 
 # %%
+from uavterrain.core.stage import require_current_or_recompute
+
+recompute = require_current_or_recompute("sim_check", recompute)
+
+# %%
+import json
+
 import pandas as pd
+from IPython.display import display
 
 from uavterrain.core import paths
 from uavterrain.simcheck.checks import raise_on_failure, run_checks, write_results
 
-results = run_checks(paths.ROOT, sim_check["tolerances"])
-write_results(paths.results_dir() / "sim_check.json", results)
+target = paths.results_dir() / "sim_check.json"
+if recompute:
+    results = run_checks(paths.ROOT, sim_check["tolerances"])
+    write_results(target, results)
+else:  # what the stage wrote
+    results = json.loads(target.read_text(encoding="utf-8"))
 print("status:", results["status"])
 
 # %% [markdown]
@@ -39,7 +58,7 @@ print("status:", results["status"])
 
 # %%
 table = pd.DataFrame(results.get("checks", []))
-table
+display(table)
 
 # %% [markdown]
 # ## Findings without a tolerance
@@ -86,7 +105,8 @@ pd.DataFrame(found.get("relief_visibility", []))
 # full-resolution world at simulation time (`uavterrain.sim.render.appearance`), their contrast over
 # 0.1–1 m wavelengths (a wheel's bumps inside one patch): `shading_share` is the relief's part
 # of the variance the camera sees at those scales. The sun stands where it stood for each
-# session's clock and GNSS origin (`uavterrain.sim.render.solar`); a low morning sun shows more relief.
+# session's clock and GNSS origin (`uavterrain.sim.render.solar`); a low morning sun shows more
+# relief.
 
 # %%
 pd.DataFrame(found.get("appearance_contrast", []))

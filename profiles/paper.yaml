@@ -16,7 +16,8 @@ patches:
     size_px: 256
 train:
   crossval:
-    spatial_rows: all
+    folds: 5                    # paper Sec. IV-A
+    splits: [random, spatial]
     networks: per_metric
     subset_init: scratch
     head_init: random           # PyTorch's default head: the paper names no other, and on the
@@ -27,4 +28,3 @@ train:
     lr: 5.0e-5
     subset_lr: null             # every row from scratch at the paper's rate
     schedule: constant
-    precision: fp32

@@ -24,12 +24,14 @@ patches:
     size_px: 16
 train:
   crossval:
-    folds: 3                    # ~70 paired POIs on 10 m of track per site
+    splits: [random, spatial]   # both code paths, seconds at 16 px
+    spatial_rows: whole         # 10 m of track per site: a spatial fold can miss a site's blocks
     validation_fraction: 0.2
     block_m: 5.0
     epochs: 1
     batch_size: 16
-    precision: fp32             # bf16 needs >= 64 px (uavterrain.learn.crossval.BF16_MIN_SIZE_PX)
+    precision: fp32             # not auto: the same numbers on every machine (auto gives fp32
+                                # below 64 px anyway: learn.precision.BF16_MIN_SIZE_PX)
     save_models: none
   bootstrap:
     block_m: 5.0

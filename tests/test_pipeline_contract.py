@@ -13,9 +13,9 @@ from pathlib import Path, PurePosixPath
 import pytest
 import yaml
 
-from import_graph import import_closure, imported_modules, stage_units
-
 from uavterrain.core.runner import stage_notebook, stage_sections
+
+from import_graph import import_closure, imported_modules, stage_units
 
 REPO = Path(__file__).resolve().parents[1]
 STAGES: dict = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
@@ -50,7 +50,8 @@ def test_declared_params_exist_and_cover_what_the_notebook_reads(name: str) -> N
     declared = stage_sections(stage)
     assert declared, f"{name} declares no params"
     for section in declared:
-        assert section in PARAMS, f"{name} declares params section {section!r} missing from params.yaml"
+        assert section in PARAMS, \
+            f"{name} declares params section {section!r} missing from params.yaml"
     text = (REPO / stage_notebook(stage)).read_text()
     read = set(SECTION_CALL.findall(text))
     assert read, f"{name}: the notebook reads no params section through load_section"
@@ -92,7 +93,8 @@ def test_the_deps_check_catches_a_subpackage_reached_only_transitively() -> None
 @pytest.mark.parametrize("name", [n for n in STAGES if n not in ("simulate", "sim_check")])
 def test_pipeline_stages_never_run_the_simulator(name: str) -> None:
     """DESIGN "Boundaries": only `simulate`, `sim_check` and the tests touch the simulator."""
-    ran = import_closure(REPO / "src", imported_modules((REPO / stage_notebook(STAGES[name])).read_text()))
+    ran = import_closure(REPO / "src",
+                         imported_modules((REPO / stage_notebook(STAGES[name])).read_text()))
     touched = {p.relative_to(REPO / "src").parts[1] for p in ran if len(p.parts) > 1}
     assert not touched & {"sim", "simcheck"}, f"{name} runs {sorted(touched & {'sim', 'simcheck'})}"
     notebook = (REPO / stage_notebook(STAGES[name])).read_text()

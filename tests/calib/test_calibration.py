@@ -22,8 +22,12 @@ import yaml
 
 from uavterrain.calib import extrinsics as cal
 from uavterrain.core.geometry import compose_transform
-from uavterrain.sim.record.calibration_capture import (DEFAULT_PLACEMENTS, Placement, calibration_stream,
-                                                record_calibration)
+from uavterrain.sim.record.calibration_capture import (
+    DEFAULT_PLACEMENTS,
+    Placement,
+    calibration_stream,
+    record_calibration,
+)
 from uavterrain.sim.record.capture import GroundCameraMount
 
 K4 = np.array([[185.4, 0, 239.5], [0, 185.4, 149.5], [0, 0, 1.0]])

@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 from pyproj import Geod
 
-from uavterrain.core.geodesy import (EnuFrame, GeodesyError, GeodeticPoint, ecef_to_geodetic,
-                                enu_offset_origin, enu_to_geodetic, geodetic_to_ecef,
-                                geodetic_to_enu)
+from uavterrain.core.geodesy import (
+    EnuFrame,
+    GeodesyError,
+    GeodeticPoint,
+    ecef_to_geodetic,
+    enu_offset_origin,
+    enu_to_geodetic,
+    geodetic_to_ecef,
+    geodetic_to_enu,
+)
 from uavterrain.sim.config import GeodeticOrigin
 
 ORIGIN = GeodeticOrigin(47.3216, -71.1473, 670.0)
@@ -21,7 +28,8 @@ def closed_form_ecef(lat_deg: np.ndarray, lon_deg: np.ndarray, alt_m: np.ndarray
     lat, lon = np.radians(lat_deg), np.radians(lon_deg)
     e2 = F * (2 - F)
     n = A_M / np.sqrt(1 - e2 * np.sin(lat) ** 2)
-    return np.stack([(n + alt_m) * np.cos(lat) * np.cos(lon), (n + alt_m) * np.cos(lat) * np.sin(lon),
+    return np.stack([(n + alt_m) * np.cos(lat) * np.cos(lon),
+                     (n + alt_m) * np.cos(lat) * np.sin(lon),
                      (n * (1 - e2) + alt_m) * np.sin(lat)], axis=-1)
 
 
@@ -79,8 +87,9 @@ def test_round_trip_enu_geodetic_enu_below_a_micrometre() -> None:
     assert lat.shape == (10_000,)
     assert np.abs(geodetic_to_enu(lat, lon, alt, ORIGIN) - enu).max() < 1e-6
     # and against the closed form: ECEF difference rotated into ENU by hand
-    ecef = closed_form_ecef(lat, lon, alt) - closed_form_ecef(ORIGIN.latitude_deg, ORIGIN.longitude_deg,
-                                                 ORIGIN.altitude_m)
+    ecef = closed_form_ecef(lat, lon, alt) - closed_form_ecef(ORIGIN.latitude_deg,
+                                                              ORIGIN.longitude_deg,
+                                                              ORIGIN.altitude_m)
     la, lo = np.radians(ORIGIN.latitude_deg), np.radians(ORIGIN.longitude_deg)
     east = -np.sin(lo) * ecef[:, 0] + np.cos(lo) * ecef[:, 1]
     north = (-np.sin(la) * np.cos(lo) * ecef[:, 0] - np.sin(la) * np.sin(lo) * ecef[:, 1]

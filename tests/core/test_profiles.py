@@ -72,7 +72,8 @@ def test_missing_profile_lists_the_available_ones(scratch_project: Path) -> None
 def test_load_section_refuses_sections_the_stage_did_not_declare(
         scratch_project: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("UAVTERRAIN_STAGE_PARAMS", "sim")
-    assert load_section("sim")["seed"] == yaml.safe_load((REPO / "params.yaml").read_text())["sim"]["seed"]
+    assert (load_section("sim")["seed"]
+            == yaml.safe_load((REPO / "params.yaml").read_text())["sim"]["seed"])
     (scratch_project / "params.yaml").write_text("sim: {seed: 1}\nother: {a: 1}\n")
     with pytest.raises(ParamsError, match="not declared"):
         load_section("other")

@@ -10,20 +10,33 @@ import pandas as pd
 import pytest
 import yaml
 
-from uavterrain.dataset.labels import (LABEL_COLUMNS, LabelConfig, LabelError, compute_bumpiness,
-                               compute_energy, compute_labels, compute_vibration, integrate_band,
-                               make_gaussian_kernel, median_by_terrain, smooth_runs, split_runs,
-                               write_labels)
+from uavterrain.dataset.labels import (
+    LABEL_COLUMNS,
+    LabelConfig,
+    LabelError,
+    compute_bumpiness,
+    compute_energy,
+    compute_labels,
+    compute_vibration,
+    integrate_band,
+    make_gaussian_kernel,
+    median_by_terrain,
+    smooth_runs,
+    split_runs,
+    write_labels,
+)
+
+from warthog import ROBOT
 
 REPO = Path(__file__).resolve().parents[2]
 #: the section proposed for params.yaml (kept here so the tests do not depend on the file)
 PARAMS = {
-    "robot_length_m": 1.52, "speed_mps": 1.5, "max_gap_factor": 1.5, "omega_aggregation": "mean",
+    "speed_mps": 1.5, "max_gap_factor": 1.5, "omega_aggregation": "mean",
     "vibration": {"band_hz": [1.0, 30.0], "nperseg": 100, "noverlap": 50, "window": "hann",
                   "detrend": "linear", "integration": "trapezoid"},
     "smoothing": {"sigma_poi": 0.5, "truncate": 4.0, "max_step_m": 0.45, "max_step_s": 1.0},
 }
-CONFIG = LabelConfig.from_params(PARAMS)
+CONFIG = LabelConfig.from_params(PARAMS, ROBOT)
 T0 = 1_693_400_000.0
 HALF = CONFIG.window_s / 2
 
@@ -36,7 +49,7 @@ def with_params(**changes) -> LabelConfig:
         for p in parents:
             node = node[p]
         node[key] = value
-    return LabelConfig.from_params(params)
+    return LabelConfig.from_params(params, ROBOT)
 
 
 def streams(duration_s: float = 60.0, imu_hz: float = 100.0, az=None, wx=0.0, wy=0.0,
@@ -209,7 +222,8 @@ def test_simulated_drive_labels_are_finite_and_physical() -> None:
     labels = result.labels
     assert len(labels) == len(pois) and len(result.dropped) == 0
     assert np.isfinite(labels.drop(columns="poi_id").to_numpy()).all()
-    assert 0.2 < labels["m_z"].median() < 2.0          # SIM.md: class D ≈ 0.65 at 1.5 m/s
+    # docs/simulator.md: class D ≈ 0.65 at 1.5 m/s
+    assert 0.2 < labels["m_z"].median() < 2.0
     assert 0.015 < labels["m_omega"].median() < 0.3    # rad/s
     power = labels["m_p"] / CONFIG.window_s
     assert 300 < power.median() < 1500                 # W on crr 0.05
@@ -290,16 +304,17 @@ def test_bad_params_name_the_key(change: dict, match: str) -> None:
 
 def test_unknown_and_missing_keys_are_errors() -> None:
     with pytest.raises(LabelError, match=r"unknown keys \['speed'\]"):
-        LabelConfig.from_params({**PARAMS, "speed": 1.0})
+        LabelConfig.from_params({**PARAMS, "speed": 1.0}, ROBOT)
     with pytest.raises(LabelError, match=r"missing keys \['smoothing'\]"):
-        LabelConfig.from_params({k: v for k, v in PARAMS.items() if k != "smoothing"})
+        LabelConfig.from_params({k: v for k, v in PARAMS.items() if k != "smoothing"}, ROBOT)
 
 
 def test_params_yaml_section_parses_when_present() -> None:
     params = yaml.safe_load((REPO / "params.yaml").read_text())
     if "labels" not in params:
         pytest.skip("params.yaml has no labels section yet")
-    assert LabelConfig.from_params(params["labels"]).window_s == pytest.approx(1.52 / 1.5)
+    assert (LabelConfig.from_params(params["labels"], params["robot"]).window_s
+            == pytest.approx(1.52 / 1.5))
 
 
 def test_missing_columns_name_the_table() -> None:

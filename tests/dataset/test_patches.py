@@ -29,6 +29,7 @@ from uavterrain.dataset.patches import (
     warp_patch,
     world_to_robot,
 )
+from uavterrain.dataset.pois import build_robot_track, make_pois
 from uavterrain.dataset.uav import (
     body_outline_px,
     drone_ground_map,
@@ -39,8 +40,9 @@ from uavterrain.dataset.uav import (
 from uavterrain.dataset.uav import frame_views as uav_frame_views
 from uavterrain.dataset.ugv import GroundCamera, RobotPose, ground_camera_transform, ground_to_image
 from uavterrain.dataset.ugv import frame_views as ugv_frame_views
-from uavterrain.dataset.pois import build_robot_track, make_pois
 from uavterrain.sync import make_marker_detector
+
+from warthog import ROBOT
 
 SCALE = 4                       # the default profile's image scale
 SPEED, HEADING = 1.5, 0.6       # m/s, rad: the test drive, one straight run
@@ -51,11 +53,10 @@ SECTION = {
              "gyro_drift_radps": 0.002},
     "patch": {"size_m": 1.5, "size_px": 64, "max_supersample": 4},
     "ugv": {"max_distance_m": 10.0, "min_in_view": 0.5, "upcoming_only": True},
-    "uav": {"scale_method": "corrected", "marker_yaw_deg": 0.0, "marker_xy_m": [0.0, 0.0],
-            "body_size_m": [1.52, 1.38], "body_margin_m": 0.05, "max_covered": 0.0},
+    "uav": {"scale_method": "corrected", "body_margin_m": 0.05, "max_covered": 0.0},
 }
-MARKER = {"dictionary": "DICT_4X4_50", "id": 0, "side_m": 0.35, "height_m": 0.83, "upsample": 2}
-CONFIG = PatchesConfig.from_params(SECTION, MARKER)
+MARKER = {"upsample": 2}
+CONFIG = PatchesConfig.from_params(SECTION, MARKER, ROBOT)
 
 
 def _robot_at(t: float) -> np.ndarray:
@@ -182,8 +183,8 @@ def test_warp_averages_blocks_onto_pixel_centres() -> None:
 
 @pytest.fixture(scope="module")
 def ugv_views(world, drive):
-    from uavterrain.sim.render.camera import body_pose, camera_pose, zed_x_left
     from uavterrain.sim.record.capture import GroundCameraMount
+    from uavterrain.sim.render.camera import body_pose, camera_pose, zed_x_left
 
     _, rw = world
     track, pois = drive
@@ -273,7 +274,7 @@ def _uav_scene(world, drive, tilt_sigma_deg: float, seed: int):
     track, pois = drive
     camera = mavic_3e(SCALE)
     rng = np.random.default_rng(seed)
-    detector = make_marker_detector(MARKER["dictionary"])
+    detector = make_marker_detector(ROBOT["marker"]["dictionary"])
     views, frames = [], []
     for k, t in enumerate((1.0, 3.0, 5.0, 7.0, 9.0, 11.0)):
         x, y = _robot_at(t)
@@ -409,14 +410,16 @@ def test_body_outline_contains_the_roof_and_the_footprint() -> None:
 def test_bad_parameters_and_inputs_raise() -> None:
     with pytest.raises(PatchError, match="scale_method"):
         PatchesConfig.from_params({**SECTION, "uav": {**SECTION["uav"], "scale_method": "x"}},
-                                  MARKER)
+                                  MARKER, ROBOT)
     with pytest.raises(PatchError, match="size_px"):
         PatchesConfig.from_params({**SECTION, "patch": {**SECTION["patch"], "size_px": 0}},
-                                  MARKER)
+                                  MARKER, ROBOT)
     with pytest.raises(PatchError, match="exactly"):
-        PatchesConfig.from_params({**SECTION, "extra": {}}, MARKER)
+        PatchesConfig.from_params({**SECTION, "extra": {}}, MARKER, ROBOT)
     with pytest.raises(PatchError, match="dictionary"):
-        PatchesConfig.from_params(SECTION, {**MARKER, "dictionary": "DICT_NOPE"})
+        PatchesConfig.from_params(SECTION, MARKER,
+                                  {**ROBOT, "marker": {**ROBOT["marker"],
+                                                       "dictionary": "DICT_NOPE"}})
     with pytest.raises(PatchError, match="supersample"):
         warp_patch(np.zeros((10, 10, 3), np.uint8), np.eye(3), 4, 0)
     with pytest.raises(PatchError, match="finite"):
@@ -440,15 +443,19 @@ def stage_inputs(tmp_path_factory, world):
     video), ingested, with its attitude, the true extrinsics and the true clock offset."""
     import yaml
 
-    from uavterrain.sync.attitude import write_attitudes
     from uavterrain.core.geodesy import GeodeticPoint
     from uavterrain.core.params import load_params
     from uavterrain.ingest.bags import ingest_sessions
-    from uavterrain.sim.record.capture import GroundCameraMount, add_ground_camera, record_drone_video
     from uavterrain.sim.config import DriveConfig
+    from uavterrain.sim.record.bag import write_session
+    from uavterrain.sim.record.capture import (
+        GroundCameraMount,
+        add_ground_camera,
+        record_drone_video,
+    )
     from uavterrain.sim.vehicle.drone import DroneConfig
     from uavterrain.sim.vehicle.proprioception import simulate_proprioception
-    from uavterrain.sim.record.bag import write_session
+    from uavterrain.sync.attitude import write_attitudes
 
     w, rw = world
     root = tmp_path_factory.mktemp("stage")
@@ -465,7 +472,7 @@ def stage_inputs(tmp_path_factory, world):
     params = load_params()
     ingest_sessions(params["ingest"], raw_dir=root / "raw", interim_dir=root / "interim",
                     report_path=root / "ingest_report.json", progress=False)
-    write_attitudes(params["sync"]["attitude"], interim_dir=root / "interim",
+    write_attitudes(params["sync"]["attitude"], params["robot"], interim_dir=root / "interim",
                     attitude_dir=root / "attitude")
     (root / "calibration.yaml").write_text(yaml.safe_dump(
         {"T_base_cam": mount.transform().tolist()}))
@@ -483,7 +490,7 @@ def stage_run(stage_inputs):
     from uavterrain.dataset.extract import extract_patches
 
     _, where, *_ = stage_inputs
-    return extract_patches(SECTION, MARKER, progress=False, **where)
+    return extract_patches(SECTION, MARKER, ROBOT, progress=False, **where)
 
 
 def test_stage_writes_pois_and_patches(stage_run, stage_inputs) -> None:
@@ -515,8 +522,8 @@ def test_stage_writes_pois_and_patches(stage_run, stage_inputs) -> None:
 def test_stage_geometry_end_to_end(stage_run, stage_inputs) -> None:
     """With the pipeline's own estimates (RTK with its noise, Madgwick attitude, gyro-bridged
     heading, the recorded video's marker), patch centres against the true poses."""
-    from uavterrain.sim.render.camera import mavic_3e, nadir_pose, zed_x_left
     from uavterrain.sim.record.capture import pose_at
+    from uavterrain.sim.render.camera import mavic_3e, nadir_pose, zed_x_left
 
     _, _, truth, flight, T_base_cam = stage_inputs
     index, pois = stage_run.index, stage_run.pois.set_index("poi_id")
@@ -533,8 +540,10 @@ def test_stage_geometry_end_to_end(stage_run, stage_inputs) -> None:
                        tuple(flight.tilt_rad[frame]))
         e_uav.append(np.hypot(*(_ground_hit(T, Kd, uv) - pois.loc[p, ["x", "y"]].to_numpy(float))))
     # RTK noise (1–2 cm per axis), attitude (~0.2°) and the gimbal's tilt add to the geometry
-    assert np.median(e_ugv) < 0.04 and np.percentile(e_ugv, 95) < 0.12, np.percentile(e_ugv, [50, 95])
-    assert np.median(e_uav) < 0.03 and np.percentile(e_uav, 95) < 0.06, np.percentile(e_uav, [50, 95])
+    assert np.median(e_ugv) < 0.04 and np.percentile(e_ugv, 95) < 0.12, \
+        np.percentile(e_ugv, [50, 95])
+    assert np.median(e_uav) < 0.03 and np.percentile(e_uav, 95) < 0.06, \
+        np.percentile(e_uav, [50, 95])
 
 
 def test_stage_skips_the_drone_when_the_clock_is_unsynchronised(stage_inputs) -> None:
@@ -546,7 +555,7 @@ def test_stage_skips_the_drone_when_the_clock_is_unsynchronised(stage_inputs) ->
     failed = root / "sync_failed.yaml"
     failed.write_text(yaml.safe_dump({"sessions": {"flat": {"status": "failed", "offset_s": None,
                                                             "reason": "marker not found"}}}))
-    result = extract_patches(SECTION, MARKER, progress=False,
+    result = extract_patches(SECTION, MARKER, ROBOT, progress=False,
                              **{**where, "sync": failed, "patches": root / "out2" / "patches",
                                 "pois": root / "out2" / "pois.parquet"})
     entry = result.summary["sessions"]["flat"]["uav"]
@@ -560,12 +569,12 @@ def test_stage_errors_name_the_missing_input(stage_inputs, tmp_path) -> None:
     _, where, *_ = stage_inputs
     out = {"patches": tmp_path / "patches", "pois": tmp_path / "pois.parquet"}
     with pytest.raises(PatchError, match="calibration"):
-        extract_patches(SECTION, MARKER, progress=False,
+        extract_patches(SECTION, MARKER, ROBOT, progress=False,
                         **{**where, **out, "calibration": tmp_path / "none.yaml"})
     with pytest.raises(PatchError, match="no attitude"):
-        extract_patches(SECTION, MARKER, progress=False,
+        extract_patches(SECTION, MARKER, ROBOT, progress=False,
                         **{**where, **out, "attitude_dir": tmp_path})
     with pytest.raises(PatchError, match="ingested"):
-        extract_patches(SECTION, MARKER, progress=False,
+        extract_patches(SECTION, MARKER, ROBOT, progress=False,
                         **{**where, **out, "interim_dir": tmp_path})
     assert not (tmp_path / "patches").exists()

@@ -22,14 +22,34 @@ from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from uavterrain.core.geodesy import EnuFrame, GeodeticPoint
+from uavterrain.ingest.bags import (
+    CameraFrames,
+    IngestConfig,
+    IngestError,
+    discover_sessions,
+    ingest_session,
+    ingest_sessions,
+    iter_camera_frames,
+    read_camera_frame,
+    read_table,
+    session_source,
+)
 from uavterrain.ingest.report import read_session_report
-from uavterrain.ingest.bags import (CameraFrames, IngestConfig, IngestError, discover_sessions,
-                                   ingest_session, ingest_sessions, iter_camera_frames,
-                                   read_camera_frame, read_table, session_source)
-from uavterrain.sim.records import (BatterySeries, ImuSeries, OdometrySeries, Proprioception,
-                                    TrueMotion)
-from uavterrain.sim.record.bag import (GROUND_CAMERA_FRAME, GROUND_CAMERA_INFO_TOPIC,
-                                     GROUND_IMAGE_TOPIC, TOPICS, stamps_to_ns, write_session)
+from uavterrain.sim.record.bag import (
+    GROUND_CAMERA_FRAME,
+    GROUND_CAMERA_INFO_TOPIC,
+    GROUND_IMAGE_TOPIC,
+    TOPICS,
+    stamps_to_ns,
+    write_session,
+)
+from uavterrain.sim.records import (
+    BatterySeries,
+    ImuSeries,
+    OdometrySeries,
+    Proprioception,
+    TrueMotion,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 ORIGIN = GeodeticPoint(47.3216, -71.1473, 670.0)
@@ -136,7 +156,8 @@ def write_ros2_session(folder: Path, proprio: Proprioception, *, corrupt: tuple[
 
 
 def write_ros1_session(folder: Path, proprio: Proprioception, *,
-                       imu_stamp_shift_s: dict | None = None, imu_duplicate: int | None = None, enu_origin: bool = True) -> Path:
+                       imu_stamp_shift_s: dict | None = None, imu_duplicate: int | None = None,
+                       enu_origin: bool = True) -> Path:
     """Another lab's session: a ROS 1 bag (Noetic types + a custom message) and session.yaml."""
     store = get_typestore(Stores.ROS1_NOETIC)
     for name, text in POWER_MSGS.items():

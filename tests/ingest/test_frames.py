@@ -8,8 +8,13 @@ import cv2
 import numpy as np
 import pytest
 
-from uavterrain.ingest.frames import (FrameError, decode_frame, inspect_compressed,
-                                      inspect_raw, jpeg_size)
+from uavterrain.ingest.frames import (
+    FrameError,
+    decode_frame,
+    inspect_compressed,
+    inspect_raw,
+    jpeg_size,
+)
 
 IMAGE = np.dstack([np.full((37, 53), v, np.uint8) for v in (200, 100, 30)])  # RGB, odd sizes
 

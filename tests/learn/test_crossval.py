@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 import torch
 
+from uavterrain.learn import overlap_distance_m
 from uavterrain.learn.crossval import (
     PREDICTION_COLUMNS,
     CrossValConfig,
@@ -24,7 +25,6 @@ from uavterrain.learn.crossval import (
     run_crossval,
     spatial_fold_draws,
 )
-from uavterrain.learn import overlap_distance_m
 from uavterrain.learn.training import load_checkpoint
 
 torch.set_num_threads(2)
@@ -58,14 +58,14 @@ def make_campaign(px: int = 16, seed: int = 0) -> CrossValData:
     index = pd.DataFrame(index)
     arrays = {v: rng.integers(0, 256, size=(n, px, px, 3), dtype=np.uint8)
               for v, n in rows.items()}
-    return CrossValData(index, arrays, pd.DataFrame(labels), pd.DataFrame(pois))
+    return CrossValData(index, arrays, pd.DataFrame(labels), pd.DataFrame(pois), 1.5)
 
 
 PARAMS = {"seed": 3, "folds": 3, "validation_fraction": 0.2, "ugv_max_distance_m": 5.0,
           "block_m": 2.5, "splits": ["random", "spatial"], "spatial_rows": "whole",
           "networks": "joint", "subset_init": "whole", "head_init": "mean", "epochs": 1,
-          "subset_epochs": 1, "batch_size": 16, "lr": 1e-3, "subset_lr": None, "schedule": "onecycle",
-          "precision": "fp32",
+          "subset_epochs": 1, "batch_size": 16, "lr": 1e-3, "subset_lr": None,
+          "schedule": "onecycle", "precision": "fp32",
           "augment": True, "size_px": None, "weights_path": None, "save_models": "all"}
 
 
@@ -111,7 +111,7 @@ def test_predictions_score_every_paired_poi_once_from_both_views(run, campaign) 
     predictions = result.predictions
     assert tuple(predictions.columns) == PREDICTION_COLUMNS
     paired = {p for p in campaign.pois["poi_id"] if p not in ("s1-0-00", "s2-0-00")}
-    for (experiment, split, view, metric), cell in predictions.groupby(
+    for (experiment, split, _view, _metric), cell in predictions.groupby(
             ["experiment", "split", "view", "metric"]):
         assert not cell["poi_id"].duplicated().any()
         if experiment == "whole" and split == "random":
@@ -139,7 +139,7 @@ def test_spatial_held_out_patches_never_overlap_training_patches(run, campaign) 
             b = xy.loc[[p for p in others if session[p] == s]].to_numpy()
             if len(a) and len(b):
                 gap = np.linalg.norm(a[:, None] - b[None], axis=-1).min()
-                assert gap >= overlap_distance_m()
+                assert gap >= overlap_distance_m(1.5)
 
 
 def test_terrain_rows_share_the_whole_partition(run) -> None:
@@ -182,7 +182,7 @@ def test_held_out_labels_do_not_leak_into_training(campaign, run) -> None:
     labels = campaign.labels.copy()
     extreme = labels["poi_id"].isin(held)
     labels.loc[extreme, ["m_z", "m_omega", "m_p"]] = 1e6
-    poisoned = CrossValData(campaign.index, campaign.arrays, labels, campaign.pois)
+    poisoned = CrossValData(campaign.index, campaign.arrays, labels, campaign.pois, 1.5)
     again = run_crossval(poisoned, config(splits=["random"]), CPU, progress=False).predictions
     key = ["experiment", "split", "fold", "view", "metric", "poi_id"]
     before = first[first["fold"] == 0].set_index(key).sort_index()
@@ -263,7 +263,7 @@ def test_terrain_mean_predictor_recomputed_by_hand(run, campaign) -> None:
                               & (result.predictions["metric"] == "m_z")
                               & (result.predictions["view"] == "uav")]
     members = set(rows["poi_id"])
-    for fold, held in rows.groupby("fold"):
+    for _fold, held in rows.groupby("fold"):
         training = sorted(members - set(held["poi_id"]))
         raw = labels.loc[training, "m_z"]
         scaled = (raw - raw.min()) / (raw.max() - raw.min())
@@ -315,7 +315,7 @@ def test_recalibration_never_reads_held_out_labels(campaign) -> None:
     gravel = first[(first["experiment"] == "gravel") & (first["fold"] == 0)]
     labels = campaign.labels.copy()
     labels.loc[labels["poi_id"].isin(set(gravel["poi_id"])), ["m_z", "m_omega", "m_p"]] = 1e6
-    again = run_crossval(CrossValData(campaign.index, campaign.arrays, labels, campaign.pois),
+    again = run_crossval(CrossValData(campaign.index, campaign.arrays, labels, campaign.pois, 1.5),
                          small, CPU, progress=False).predictions
     key = ["view", "metric", "poi_id"]
     after = again[(again["experiment"] == "gravel") & (again["fold"] == 0)].set_index(key)
@@ -333,11 +333,50 @@ def test_paired_pois_and_fold_draws_are_the_networks_own(run, campaign) -> None:
     scored = result.predictions[(result.predictions["experiment"] == "whole")
                                 & (result.predictions["split"] == "random")]
     assert set(pois["poi_id"]) == set(scored["poi_id"])
-    draws = spatial_fold_draws(pois, config(), 3)
-    assert draws[0] == make_folds(pois, "spatial", config())  # draw 0: the trained partition
+    draws = spatial_fold_draws(pois, config(), 3, 1.5)
+    assert draws[0] == make_folds(pois, "spatial", config(), 1.5)  # draw 0: the trained partition
     spatial = result.predictions[(result.predictions["split"] == "spatial")
                                  & (result.predictions["view"] == "uav")
                                  & (result.predictions["metric"] == "m_z")]
     assert [sorted(g["poi_id"]) for _, g in spatial.groupby("fold")] == \
         [sorted(fold) for fold in draws[0]]
     assert draws[1] != draws[0] and draws[2] != draws[1]
+
+
+@pytest.mark.parametrize("px, cap, expected", [(16, None, "fp32"), (64, None, "bf16"),
+                                               (64, "AVX2", "fp32")])
+def test_auto_precision_is_resolved_once_used_throughout_and_reported(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], px: int,
+        cap: str | None, expected: str) -> None:
+    """On an AMX CPU (flags faked) ``auto`` is bf16 from 64 px unless the oneDNN ISA cap is below
+    it; every training and prediction gets the resolved value, as does the result. Training and
+    prediction are stubbed: only the wiring is under test here (tests/learn/test_precision.py
+    has the rule)."""
+    from uavterrain.learn.precision import ISA_VARIABLES
+
+    monkeypatch.setattr("uavterrain.learn.precision.read_cpu_flags",
+                        lambda: "avx2 avx512_bf16 amx_bf16")
+    for name in ISA_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    if cap is not None:
+        monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", cap)
+    used: list[str] = []
+
+    def train_model(model, *args, precision: str = "fp32", **kwargs):
+        used.append(precision)
+        return model, [{"epoch": 1, "train_loss": 0.1, "val_loss": 0.1}]
+
+    def predict(model, dataset, device, batch_size=256, precision: str = "fp32", logits=False):
+        used.append(precision)
+        return np.full(dataset.targets.shape, 0.5)
+
+    monkeypatch.setattr("uavterrain.learn.crossval.train_model", train_model)
+    monkeypatch.setattr("uavterrain.learn.crossval.predict", predict)
+    result = run_crossval(make_campaign(px=px), config(splits=["random"], precision="auto"), CPU,
+                          progress=False)
+    assert result.precision == expected
+    assert used and set(used) == {expected}
+    logged = capsys.readouterr().out
+    assert f"precision {expected} (auto: {result.precision_reason})" in logged
+    assert (f"{px} px" in result.precision_reason) is (px < 64)
+    assert ("ONEDNN_MAX_CPU_ISA=AVX2" in result.precision_reason) is (cap == "AVX2")

@@ -203,7 +203,7 @@ def squares_intersect(p: np.ndarray, q: np.ndarray) -> bool:
 
 def test_spatial_folds_share_no_overlapping_patch() -> None:
     pois = criss_cross_pois()
-    folds = spatial_folds(pois, 5, block_m=5.0, rng=np.random.default_rng(3))
+    folds = spatial_folds(pois, 5, block_m=5.0, rng=np.random.default_rng(3), size_m=1.5)
     fold_of = {p: f for f, part in enumerate(folds) for p in part}
     assert len(fold_of) == sum(len(f) for f in folds)  # disjoint
     assert len(fold_of) > 0.5 * len(pois)  # dense crossings, small blocks: still most kept
@@ -235,15 +235,16 @@ def test_spatial_folds_by_group_keep_distinct_sites_apart() -> None:
     one = criss_cross_pois(0.6)
     two = one.assign(poi_id=one.poi_id + "b")
     pois = pd.concat([one.assign(site="s1"), two.assign(site="s2")], ignore_index=True)
-    plane = spatial_folds(pois, 5, 5.0, np.random.default_rng(0))
-    by_site = spatial_folds(pois, 5, 5.0, np.random.default_rng(0), group_column="site")
+    plane = spatial_folds(pois, 5, 5.0, np.random.default_rng(0), 1.5)
+    by_site = spatial_folds(pois, 5, 5.0, np.random.default_rng(0), 1.5, group_column="site")
     # same coordinates on two sites: one plane must drop coincident POIs, sites need not
     assert sum(map(len, by_site)) > sum(map(len, plane))
 
 
 def test_spatial_folds_reject_tiny_blocks() -> None:
     with pytest.raises(DataError, match="block_m"):
-        spatial_folds(criss_cross_pois(), 5, block_m=1.0, rng=np.random.default_rng(0))
+        spatial_folds(criss_cross_pois(), 5, block_m=1.0, rng=np.random.default_rng(0),
+                      size_m=1.5)
 
 
 def test_spatial_validation_share_is_whole_blocks_away_from_training() -> None:
@@ -253,7 +254,8 @@ def test_spatial_validation_share_is_whole_blocks_away_from_training() -> None:
                           "x": 0.3 * i, "y": 3.0 * line}
                          for site in ("a", "b") for line in range(6) for i in range(100)])
     train_ids = pois["poi_id"].tolist()[::2] + pois["poi_id"].tolist()[1::2]
-    train, val = spatial_validation_split(pois, train_ids, 0.1, 6.0, rng, group_column="session")
+    train, val = spatial_validation_split(pois, train_ids, 0.1, 6.0, rng, 1.5,
+                                          group_column="session")
     assert set(train).isdisjoint(val) and set(train) | set(val) <= set(train_ids)
     assert 0.1 <= len(val) / len(pois) < 0.2  # whole 6 m blocks: at least the share, not much more
     xy = pois.set_index("poi_id")[["x", "y"]]
@@ -262,9 +264,10 @@ def test_spatial_validation_share_is_whole_blocks_away_from_training() -> None:
         v = xy.loc[[p for p in val if site[p] == s]].to_numpy()
         t = xy.loc[[p for p in train if site[p] == s]].to_numpy()
         if len(v) and len(t):
-            assert np.linalg.norm(v[:, None] - t[None], axis=-1).min() >= overlap_distance_m()
-    again = spatial_validation_split(pois, train_ids, 0.1, 6.0, np.random.default_rng(11),
+            assert np.linalg.norm(v[:, None] - t[None], axis=-1).min() >= overlap_distance_m(1.5)
+    again = spatial_validation_split(pois, train_ids, 0.1, 6.0, np.random.default_rng(11), 1.5,
                                      group_column="session")
     assert again == (train, val)
     with pytest.raises(DataError, match="one 100.0 m block"):
-        spatial_validation_split(pois, train_ids[:10], 0.1, 100.0, rng, group_column="session")
+        spatial_validation_split(pois, train_ids[:10], 0.1, 100.0, rng, 1.5,
+                                 group_column="session")

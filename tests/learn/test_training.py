@@ -41,7 +41,10 @@ def make_datasets(px: int = 32) -> tuple[PatchDataset, PatchDataset, LabelScaler
     ids = sorted(labels.poi_id)
     train, val = ids[:8] + ids[10:], ids[8:10]
     scaler = LabelScaler.fit(labels, train)
-    make = lambda part: PatchDataset(index, array, labels, part, "ugv", scaler, px, rng_seed=1)
+
+    def make(part):
+        return PatchDataset(index, array, labels, part, "ugv", scaler, px, rng_seed=1)
+
     return make(train), make(val), scaler
 
 

@@ -1,6 +1,6 @@
 """Table I rendering, checked on the paper's own numbers: laid out by this code they must show the
 paper's markup (every UAV cell underlined, bold on the Whole row), and the abstract's percentages
-must come out of the paper's table with the arithmetic SUMMARY.md describes."""
+must come out of the paper's table with the arithmetic docs/protocol.md describes."""
 
 from __future__ import annotations
 
@@ -12,7 +12,13 @@ import pandas as pd
 import pytest
 
 from uavterrain.report.paper import mean_improvement, table1
-from uavterrain.report.tables import TableError, format_latex, format_markdown, table1_cells, write_table1
+from uavterrain.report.tables import (
+    TableError,
+    format_latex,
+    format_markdown,
+    table1_cells,
+    write_table1,
+)
 
 
 def paper_summary() -> pd.DataFrame:
@@ -27,7 +33,7 @@ def test_paper_numbers_give_the_abstracts_percentages() -> None:
     assert round(100 * mean_improvement(paper, ("whole",)), 2) == 21.37
     assert round(100 * mean_improvement(paper, ("vegetation",)), 2) == 37.35
     terrains = ("quarry", "trails", "mossy", "gravel", "vegetation")
-    # SUMMARY.md: 24.12 % over the 15 terrain cells, 23.67 % over all 18
+    # docs/protocol.md: 24.12 % over the 15 terrain cells, 23.67 % over all 18
     assert round(100 * mean_improvement(paper, terrains), 2) == 24.12
     assert round(100 * mean_improvement(paper, terrains + ("whole",)), 2) == 23.67
 

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from uavterrain.sim.render.appearance import AppearanceError, appearance_contrast
-from uavterrain.simcheck.checks import appearance_rows
-from uavterrain.sim.render.renderer import Lighting
 from uavterrain.sim.record.truth import add_truth_items, write_site_truth
+from uavterrain.sim.render.appearance import AppearanceError, appearance_contrast
+from uavterrain.sim.render.renderer import Lighting
 from uavterrain.sim.world.world import flat_world
+from uavterrain.simcheck.checks import appearance_rows
 
 RES = 0.01
 
@@ -125,7 +125,8 @@ def test_shadows_darken_the_ground_to_the_sky_light_alone() -> None:
     lighting = Lighting(sun_elevation_deg=30.0, sun_azimuth_deg=0.0)
     row = ground_irradiance(world, lighting)[world.shape[0] // 2]
     open_sky = lighting.sky_irradiance / np.pi             # a level cell, sky only
-    sunny = (lighting.sun_irradiance * math.sin(math.radians(30.0)) + lighting.sky_irradiance) / np.pi
+    sunny = (lighting.sun_irradiance * math.sin(math.radians(30.0))
+             + lighting.sky_irradiance) / np.pi
     assert row[(x < -0.15) & (x > -0.25)] == pytest.approx(open_sky, rel=1e-4)
     assert row[x < -0.5] == pytest.approx(sunny, rel=1e-4)
     assert row[x > 0.5] == pytest.approx(sunny, rel=1e-4)

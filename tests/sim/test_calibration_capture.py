@@ -13,14 +13,21 @@ import numpy as np
 import pytest
 import yaml
 
-from uavterrain.sim.record.calibration_capture import (DEFAULT_PLACEMENTS, TRUTH_FILE,
-                                                CalibrationCaptureError, Chessboard, Placement,
-                                                build_calibration_area, calibration_stream,
-                                                paint_board, record_calibration,
-                                                write_calibration_truth)
-from uavterrain.sim.render.camera import zed_x_left
+from uavterrain.sim.record.calibration_capture import (
+    DEFAULT_PLACEMENTS,
+    TRUTH_FILE,
+    CalibrationCaptureError,
+    Chessboard,
+    Placement,
+    build_calibration_area,
+    calibration_stream,
+    paint_board,
+    record_calibration,
+    write_calibration_truth,
+)
 from uavterrain.sim.record.capture import GroundCameraMount
 from uavterrain.sim.record.truth import list_truth_sessions
+from uavterrain.sim.render.camera import zed_x_left
 
 SCALE = 4
 

@@ -15,7 +15,8 @@ from uavterrain.core.profiles import profile_params
 from uavterrain.sim.record.campaign import record_campaign
 from uavterrain.sim.record.truth import read_world
 
-EXPECTED = {  # topic: (message type, nominal rate Hz) — SIM.md "Vehicle and proprioception"
+# topic: (message type, nominal rate Hz) — docs/simulator.md "Vehicle and proprioception"
+EXPECTED = {
     "/mti30/data": ("sensor_msgs/msg/Imu", 100.0),
     "/battery_logs": ("sensor_msgs/msg/BatteryState", 10.0),
     "/warthog_velocity_controller/odom": ("nav_msgs/msg/Odometry", 20.0),
@@ -36,7 +37,8 @@ def _read_bag(bag: Path) -> dict[str, list]:
     messages: dict[str, list] = {}
     with AnyReader([bag]) as reader:
         for conn, _, raw in reader.messages():
-            messages.setdefault(conn.topic, []).append((conn.msgtype, reader.deserialize(raw, conn.msgtype), raw))
+            messages.setdefault(conn.topic, []).append(
+                (conn.msgtype, reader.deserialize(raw, conn.msgtype), raw))
     return messages
 
 
@@ -64,9 +66,11 @@ def test_rtk_odometry_and_navsatfix_agree(campaign: Path) -> None:
     messages = _read_bag(campaign / "raw" / "trails" / "bag")
     session = yaml.safe_load((campaign / "raw" / "trails" / "session.yaml").read_text())
     origin = session["enu_origin"]
-    odom = np.array([[m[1].pose.pose.position.x, m[1].pose.pose.position.y, m[1].pose.pose.position.z]
+    odom = np.array([[m[1].pose.pose.position.x, m[1].pose.pose.position.y,
+                      m[1].pose.pose.position.z]
                      for m in messages["/reachrs/tessellate/odom"]])
-    fixes = np.array([[m[1].latitude, m[1].longitude, m[1].altitude] for m in messages["/emlid/fix"]])
+    fixes = np.array([[m[1].latitude, m[1].longitude, m[1].altitude]
+                      for m in messages["/emlid/fix"]])
     enu = geodetic_to_enu(fixes[:, 0], fixes[:, 1], fixes[:, 2],
                           (origin["latitude_deg"], origin["longitude_deg"], origin["altitude_m"]))
     assert np.max(np.abs(enu - odom)) < 1e-3
@@ -81,7 +85,8 @@ def test_session_yaml_holds_the_contract_keys(campaign: Path) -> None:
 
 
 def test_same_seed_same_messages_other_seed_other_world(campaign: Path, tmp_path: Path) -> None:
-    record_campaign(_smoke(["trails"]), tmp_path / "a" / "raw", tmp_path / "a" / "truth", progress=False)
+    record_campaign(_smoke(["trails"]), tmp_path / "a" / "raw", tmp_path / "a" / "truth",
+                    progress=False)
     first = _read_bag(campaign / "raw" / "trails" / "bag")
     again = _read_bag(tmp_path / "a" / "raw" / "trails" / "bag")
     for topic in EXPECTED:
@@ -148,8 +153,8 @@ def test_a_night_time_clock_is_refused_before_anything_is_written(tmp_path: Path
 
 
 def test_each_session_records_the_sun_of_its_clock_and_place(campaign: Path) -> None:
-    from uavterrain.sim.render.solar import sun_direction_enu
     from uavterrain.sim.record.truth import read_truth
+    from uavterrain.sim.render.solar import sun_direction_enu
 
     truth = read_truth(campaign / "truth", "trails")
     origin = truth["enu_origin"]

@@ -1,4 +1,5 @@
-"""The visibility measurement (notebook 00's figure) agrees with Beer–Lambert on a uniform canopy."""
+"""The visibility measurement (notebook 00's figure) agrees with Beer–Lambert on a uniform
+canopy."""
 
 from __future__ import annotations
 
@@ -6,8 +7,13 @@ import numpy as np
 import pytest
 
 from uavterrain.sim.render import camera as cam
-from uavterrain.sim.render.occlusion import (canopy_optical_depth, nadir_visibility, prepare_pair,
-                                      sample_visibility, visibility_curve)
+from uavterrain.sim.render.occlusion import (
+    canopy_optical_depth,
+    nadir_visibility,
+    prepare_pair,
+    sample_visibility,
+    visibility_curve,
+)
 from uavterrain.sim.world.world import flat_world
 
 
@@ -33,7 +39,8 @@ def test_measured_visibility_follows_beer_lambert_and_falls_with_distance() -> N
     rw, rw_bare = prepare_pair(w)
     T_zed = cam.camera_pose(cam.body_pose((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
                             cam.mount_transform((0.0, 0.0, 0.8), (0.0, 0.1, 0.0)))
-    curve = visibility_curve([sample_visibility(rw, rw_bare, cam.zed_x_left(4), T_zed, pixel_step=1)],
+    curve = visibility_curve([sample_visibility(rw, rw_bare, cam.zed_x_left(4), T_zed,
+                                                pixel_step=1)],
                              np.array([1.0, 1.5, 2.0, 3.0, 4.0]))
     assert np.all(np.diff(curve["visible_fraction"]) < 0)
     near = curve.iloc[:2]

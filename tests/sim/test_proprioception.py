@@ -9,17 +9,21 @@ import pytest
 from scipy import signal
 
 from uavterrain.sim.config import DriveConfig
-from uavterrain.sim.vehicle.proprioception import (ProprioceptionError, antialias_decimate,
-                                           quaternion_xyzw, rotation_matrices,
-                                           simulate_proprioception)
-from uavterrain.sim.world.roughness import ISO8608_CLASSES, synthesize_iso8608
+from uavterrain.sim.vehicle.proprioception import (
+    ProprioceptionError,
+    antialias_decimate,
+    quaternion_xyzw,
+    rotation_matrices,
+    simulate_proprioception,
+)
 from uavterrain.sim.vehicle.warthog import G_MPS2, WARTHOG
+from uavterrain.sim.world.roughness import ISO8608_CLASSES, synthesize_iso8608
 from uavterrain.sim.world.world import flat_world
 
 T0 = 1_693_400_000.0
 DRIVE = DriveConfig(speed_mps=1.5, straight_s=15.0, idle_start_s=3.0, idle_end_s=1.0,
                     turn_rate_radps=0.6, accel_mps2=0.6, corrections_per_min=4.0, margin_m=3.0)
-#: SIM.md's median M_z at 1.5 m/s per ISO 8608 class
+#: docs/simulator.md's median M_z at 1.5 m/s per ISO 8608 class
 MZ_TARGET = {"C": 0.2, "D": 0.65, "E": 1.45}
 
 

@@ -1,4 +1,5 @@
-"""The recorder writes bags that rosbags' own reader reads back as the input, message for message."""
+"""The recorder writes bags that rosbags' own reader reads back as the input, message for
+message."""
 
 from __future__ import annotations
 
@@ -16,12 +17,25 @@ from rosbags.typesys import Stores, get_typestore
 
 from uavterrain.core.geodesy import geodetic_to_enu
 from uavterrain.sim.config import GeodeticOrigin
-from uavterrain.sim.records import (BatterySeries, ImuSeries, OdometrySeries, Proprioception,
-                                    TrueMotion)
-from uavterrain.sim.record.bag import (CAMERA_LATENCY_S, GROUND_CAMERA_FRAME,
-                                     GROUND_CAMERA_INFO_TOPIC, GROUND_IMAGE_TOPIC, TOPICS,
-                                     BagRecorder, RecorderError, SensorNoise, stamps_to_ns,
-                                     write_session)
+from uavterrain.sim.record.bag import (
+    CAMERA_LATENCY_S,
+    GROUND_CAMERA_FRAME,
+    GROUND_CAMERA_INFO_TOPIC,
+    GROUND_IMAGE_TOPIC,
+    TOPICS,
+    BagRecorder,
+    RecorderError,
+    SensorNoise,
+    stamps_to_ns,
+    write_session,
+)
+from uavterrain.sim.records import (
+    BatterySeries,
+    ImuSeries,
+    OdometrySeries,
+    Proprioception,
+    TrueMotion,
+)
 
 ORIGIN = GeodeticOrigin(47.3216, -71.1473, 670.0)
 T0_S = 1693400000.0 + 1 / 3  # not a round number: exercises the ns conversion
@@ -38,7 +52,8 @@ def _odometry(t: np.ndarray, start_m: tuple[float, float, float], sigma_m: float
     n = len(t)
     position = np.array(start_m) + np.outer(t - T0_S, [1.5, 0.0, 0.0])
     position += rng.normal(0.0, sigma_m, (n, 3))
-    return OdometrySeries(t=t, position_m=position, orientation_xyzw=np.tile([0, 0, 0, 1.0], (n, 1)),
+    return OdometrySeries(t=t, position_m=position,
+                          orientation_xyzw=np.tile([0, 0, 0, 1.0], (n, 1)),
                           linear_velocity=np.tile([1.5, 0, 0], (n, 1)),
                           angular_velocity=rng.normal(0, 0.01, (n, 3)),
                           position_sigma_m=np.full(n, sigma_m))
@@ -49,7 +64,8 @@ def make_proprioception(duration_s: float = 10.0, seed: int = 0) -> Propriocepti
     rng = np.random.default_rng(seed)
     t_imu = _stamps(100.0, duration_s)
     n = len(t_imu)
-    imu = ImuSeries(t=t_imu, linear_acceleration=np.array([0, 0, 9.81]) + rng.normal(0, 0.2, (n, 3)),
+    imu = ImuSeries(t=t_imu,
+                    linear_acceleration=np.array([0, 0, 9.81]) + rng.normal(0, 0.2, (n, 3)),
                     angular_velocity=rng.normal(0, 0.003, (n, 3)),
                     orientation_xyzw=np.tile([0, 0, 0, 1.0], (n, 1)))
     t_bat = _stamps(10.0, duration_s)
@@ -131,7 +147,8 @@ def test_header_stamps_are_the_input_to_the_nanosecond(proprio: Proprioception,
     assert not np.array_equal(naive, stamps_to_ns(t))  # why stamps_to_ns splits the seconds off
 
 
-def test_bag_is_in_receive_time_order_after_the_header_stamps(session: Path, messages: dict) -> None:
+def test_bag_is_in_receive_time_order_after_the_header_stamps(session: Path,
+                                                              messages: dict) -> None:
     with Reader(session / "bag") as reader:
         receive = [ns for _, ns, _ in reader.messages()]
         topics = [c.topic for c, _, _ in reader.messages()]
@@ -244,7 +261,8 @@ def test_camera_topics_join_the_same_bag(tmp_path: Path) -> None:
     got = read_bag(folder / "bag")
     images = [m for _, m in got[GROUND_IMAGE_TOPIC]]
     assert [header_ns(m) for m in images] == stamps_to_ns(stamps).tolist()
-    assert {ns - header_ns(m) for ns, m in got[GROUND_IMAGE_TOPIC]} == {round(CAMERA_LATENCY_S * 1e9)}
+    assert ({ns - header_ns(m) for ns, m in got[GROUND_IMAGE_TOPIC]}
+            == {round(CAMERA_LATENCY_S * 1e9)})
     assert images[3].format == "jpeg"
     decoded = cv2.imdecode(images[3].data, cv2.IMREAD_COLOR)
     assert decoded.shape == (30, 48, 3) and abs(int(decoded.mean()) - 30) <= 2
@@ -265,7 +283,8 @@ def test_a_failure_mid_write_leaves_no_bag(tmp_path: Path) -> None:
                                     _jpegs(8, fail_at=5))
 
     with pytest.raises(RecorderError, match="renderer crashed"):
-        write_session(tmp_path / "quarry", META, make_proprioception(2.0), ORIGIN, writers=[crashing])
+        write_session(tmp_path / "quarry", META, make_proprioception(2.0), ORIGIN,
+                      writers=[crashing])
     assert list(tmp_path.iterdir()) == []
     with pytest.raises(RecorderError, match="7 messages for 8 stamps"):
         with BagRecorder(tmp_path / "bag") as rec:

@@ -13,8 +13,13 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from uavterrain.core.geometry import (pixel_rays, project_points, rotation_from_rpy, se3_inverse,
-                                 transform_points)
+from uavterrain.core.geometry import (
+    pixel_rays,
+    project_points,
+    rotation_from_rpy,
+    se3_inverse,
+    transform_points,
+)
 from uavterrain.sim.render import camera as cam
 from uavterrain.sim.render import renderer as rnd
 from uavterrain.sim.render.renderer import HitKind
@@ -146,7 +151,7 @@ def test_drone_gsd_on_flat_ground_is_altitude_over_focal() -> None:
     period_px = 2.0 * np.polyfit(np.arange(len(edges)), edges, 1)[0]
     gsd = period_m / period_px
     assert gsd == pytest.approx(altitude_m / camera.focal_px, rel=0.02)
-    # and the closed form of SIM.md: 3.66 mm x s at 10 m
+    # and the closed form of docs/simulator.md: 3.66 mm x s at 10 m
     assert gsd == pytest.approx(3.66e-3 * 4, rel=0.02)
 
 
@@ -163,7 +168,7 @@ def test_ground_pixel_footprint_grows_as_the_pinhole_predicts() -> None:
         along = 0.5 * abs(x[v - 1] - x[v + 1])
         d_v = x[v]
         assert along == pytest.approx(d_v ** 2 / (h * camera.focal_px), rel=0.10), (d, rows[v])
-    # the full-resolution camera: 1.69 mm at 1 m, 16.9 cm at 10 m (SIM.md)
+    # the full-resolution camera: 1.69 mm at 1 m, 16.9 cm at 10 m (docs/simulator.md)
     assert 1.0 / (h * 741.6) == pytest.approx(1.69e-3, rel=0.01)
 
 
@@ -230,7 +235,7 @@ def test_fine_stripes_fade_with_distance_as_the_footprint_predicts() -> None:
     # the albedo square wave's fundamental (4/pi x 0.2) lit like the mean (0.3 albedo)
     a_full = 4 / np.pi * 0.2 / 0.3 * res[1.0][1]
     contrast = []
-    for d, (amp, mean, resid, foot) in res.items():
+    for d, (amp, _mean, _resid, foot) in res.items():
         expected = np.sinc(foot / P) ** 2   # pixel box (x) equal blur: MTF sinc²
         assert amp / a_full == pytest.approx(expected, abs=0.1), (d, amp / a_full, expected)
         contrast.append(amp / a_full)
@@ -329,7 +334,7 @@ def test_ground_camera_sees_less_ground_with_distance_through_grass() -> None:
     assert frac[1.0] > frac[2.0] > frac[5.0] >= frac[10.0]
     assert frac[2.0] < 0.5 * nadir          # far below the nadir fraction from 2 m on
     assert frac[5.0] < 0.01 and frac[10.0] < 0.002
-    # the oblique gap follows Beer-Lambert along the slant path (SIM.md: ~7 % at 2 m)
+    # the oblique gap follows Beer-Lambert along the slant path (docs/simulator.md: ~7 % at 2 m)
     for d in (1.0, 2.0):
         assert frac[d] == pytest.approx(res[d][1], rel=0.15), (d, res[d])
 
@@ -475,7 +480,7 @@ def test_camera_models_match_their_datasheets() -> None:
 
 @pytest.mark.slow
 def test_paper_scale_frames_render_with_the_full_sensors() -> None:
-    # the paper profile is not run here; one full-resolution frame per camera is (SIM.md)
+    # the paper profile is not run here; one full-resolution frame per camera is (docs/simulator.md)
     rng = np.random.default_rng(1)
     w = flat_world(10.0, 0.005)
     tone = ndimage.gaussian_filter(rng.standard_normal(w.shape), 3.0)
@@ -484,7 +489,8 @@ def test_paper_scale_frames_render_with_the_full_sensors() -> None:
     T_base = cam.body_pose((0.0, 0.0, 0.0), (0.0, 0.0, 0.3))
     scene = rnd.Scene(bodies=(rnd.robot_box(T_base),))
     drone = cam.mavic_3e(1)
-    image, _ = cam.apply_sensor(rnd.render(rw, drone, cam.nadir_pose((0.2, 0.1, 10.0), 0.3), scene), rng)
+    image, _ = cam.apply_sensor(rnd.render(rw, drone, cam.nadir_pose((0.2, 0.1, 10.0), 0.3),
+                                           scene), rng)
     assert image.shape == (2160, 3840, 3)
     detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
                                        cv2.aruco.DetectorParameters())

@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from uavterrain.sim.world.roughness import (ISO8608_CLASSES, N0_CYCLE_PER_M, RoughnessError,
-                                      iso8608_psd, synthesize_iso8608, transect_psd)
+from uavterrain.sim.world.roughness import (
+    ISO8608_CLASSES,
+    N0_CYCLE_PER_M,
+    RoughnessError,
+    iso8608_psd,
+    synthesize_iso8608,
+    transect_psd,
+)
 
 RES_M = 0.02
 BANDS = [(0.5, 1.0), (1.0, 2.0), (2.0, 5.0)]

@@ -1,4 +1,5 @@
-"""The five forest sites, driven by the simulated Warthog, feel like SIM.md's realism targets.
+"""The five forest sites, driven by the simulated Warthog, feel like docs/simulator.md's realism
+targets.
 
 Labels here are computed independently of the pipeline: 1 s windows of the IMU's z acceleration
 on straight runs, Welch PSD (nperseg 100 at 100 Hz), bandpower over 1-30 Hz by the trapezoid rule,
@@ -11,8 +12,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from uavterrain.sim.record.campaign import site_streams
 from uavterrain.sim.config import FOREST_SITES, DriveConfig, WorldConfig
+from uavterrain.sim.record.campaign import site_streams
 from uavterrain.sim.vehicle.proprioception import simulate_proprioception
 from uavterrain.sim.world.terrain import build_site_world
 
@@ -38,7 +39,8 @@ def site_labels() -> dict[str, dict[str, float]]:
         world_rng, drive_rng, _ = site_streams(20240927, site)
         world = build_site_world(site, WorldConfig(size_m=24.0, resolution_m=0.02), world_rng)
         p = simulate_proprioception(world, DRIVE, drive_rng, t0_s=0.0)
-        straight = np.interp(p.imu.t, p.truth.t, (p.truth.segment == "straight").astype(float)) > 0.99
+        straight = np.interp(p.imu.t, p.truth.t,
+                             (p.truth.segment == "straight").astype(float)) > 0.99
         mz, mw = [], []
         for w in _windows(p.imu.t, straight):
             f, pxx = signal.welch(p.imu.linear_acceleration[w, 2], fs=100.0, nperseg=100)

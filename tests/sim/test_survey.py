@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import cv2
 import numpy as np
 import pandas as pd
@@ -10,8 +9,8 @@ import pytest
 import yaml
 
 from uavterrain.core.geodesy import geodetic_to_enu
-from uavterrain.sim.render.camera import mavic_3e
 from uavterrain.sim.record.survey import SurveyPlan, record_survey
+from uavterrain.sim.render.camera import mavic_3e
 from uavterrain.sim.world.world import flat_world
 
 ORIGIN = (47.34, -71.147, 680.0)
@@ -21,7 +20,8 @@ ORIGIN = (47.34, -71.147, 680.0)
 def survey(tmp_path_factory: pytest.TempPathFactory):
     rng = np.random.default_rng(4)
     world = flat_world(40.0, 0.05)
-    world.albedo[:] = np.clip(0.3 + 0.05 * rng.standard_normal(world.albedo.shape[:2]), 0, 1)[..., None]
+    world.albedo[:] = np.clip(0.3 + 0.05 * rng.standard_normal(world.albedo.shape[:2]),
+                              0, 1)[..., None]
     folder = tmp_path_factory.mktemp("campus") / "survey"
     # 2023-08-30 18:26 UTC: early afternoon at the site, the sun 46° up
     truth = record_survey(folder, world, 8, ORIGIN, 1693419960.0, rng, SurveyPlan(altitude_m=15.0))
@@ -47,7 +47,8 @@ def test_frames_cover_the_campus(survey) -> None:
     camera = mavic_3e(8)
     half_w, half_h = 7.5 * camera.width / camera.focal_px, 7.5 * camera.height / camera.focal_px
     x0, x1, y0, y1 = world.extent_m
-    gx, gy = np.meshgrid(np.linspace(x0 + half_h, x1 - half_h, 60), np.linspace(y0 + half_h, y1 - half_h, 60))
+    gx, gy = np.meshgrid(np.linspace(x0 + half_h, x1 - half_h, 60),
+                         np.linspace(y0 + half_h, y1 - half_h, 60))
     covered = np.zeros(gx.shape, bool)
     for x, y in zip(truth["x_m"], truth["y_m"]):  # east-west lines: width along x
         covered |= (np.abs(gx - x) <= half_w) & (np.abs(gy - y) <= half_h)

@@ -10,14 +10,19 @@ import pandas as pd
 import pytest
 from scipy import ndimage
 
-from uavterrain.sim.world.campus import road_centreline_y
 from uavterrain.sim.config import FOREST_SITES, WorldConfig
+from uavterrain.sim.world.campus import road_centreline_y
 from uavterrain.sim.world.materials import MATERIAL_INDEX, MATERIALS, material_named
 from uavterrain.sim.world.objects import Raster
 from uavterrain.sim.world.roughness import N0_CYCLE_PER_M, iso8608_psd, transect_psd
 from uavterrain.sim.world.surface import roughness_layer, topography_m
-from uavterrain.sim.world.terrain import (SITE_RECIPES, TerrainError, build_campus_world,
-                                    build_site_world, site_summary)
+from uavterrain.sim.world.terrain import (
+    SITE_RECIPES,
+    TerrainError,
+    build_campus_world,
+    build_site_world,
+    site_summary,
+)
 from uavterrain.sim.world.vegetation import SHRUB, TALL_GRASS, block_clumping_index
 from uavterrain.sim.world.world import LAYERS, World
 
@@ -299,7 +304,7 @@ def test_roots_lie_across_trails_at_sim_md_density(sites):
         crossings += hit.sum()
         angles += list(np.abs(np.sin(roots.yaw_rad.to_numpy()[hit] - t.yaw_rad)))
     rate = crossings / trails.length_m.sum()
-    assert 0.1 <= rate <= 1.2, rate           # SIM.md: 0.2-1 per metre along the trail
+    assert 0.1 <= rate <= 1.2, rate           # docs/simulator.md: 0.2-1 per metre along the trail
     assert np.median(angles) > 0.85           # across the track
     on_trail = w.material == MATERIAL_INDEX["packed_trail"]
     assert 0.3 <= on_trail.mean() <= 0.65
@@ -319,7 +324,8 @@ def test_vegetation_lai_height_and_clumping(sites):
         assert height.min() >= h0 - 1e-6 and height.max() <= h1 + 1e-6, name
         assert np.percentile(height, 95) - np.percentile(height, 5) > 0.3 * (h1 - h0)
         assert l0 <= lai[inner].mean() <= l1, name
-    # stand-scale LAI of the tall grass (1 m boxes, clumps averaged) stays in SIM.md's 2-5
+    # stand-scale LAI of the tall grass (1 m boxes, clumps averaged) stays in
+    # docs/simulator.md's 2-5
     grass = w.material == MATERIAL_INDEX["tall_grass"]
     inner = interior(grass, w.resolution_m, TALL_GRASS.edge_m + 0.05)
     box = ndimage.uniform_filter(lai.astype(np.float64), block)

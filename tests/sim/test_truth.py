@@ -9,10 +9,18 @@ import numpy as np
 import pytest
 
 from uavterrain.sim.config import GeodeticOrigin
+from uavterrain.sim.record.truth import (
+    MOTION_COLUMNS,
+    TruthError,
+    add_truth_items,
+    list_truth_sessions,
+    read_motion,
+    read_truth,
+    read_world,
+    write_site_truth,
+    write_truth_readme,
+)
 from uavterrain.sim.records import TrueMotion
-from uavterrain.sim.record.truth import (MOTION_COLUMNS, TruthError, add_truth_items, list_truth_sessions,
-                                  read_motion, read_truth, read_world, write_site_truth,
-                                  write_truth_readme)
 from uavterrain.sim.world.world import LAYERS, World, flat_world
 
 ORIGIN = GeodeticOrigin(47.3216, -71.1473, 670.0)

@@ -1,15 +1,26 @@
-"""Warthog dynamics and power against analytic physics (SIM.md "Vehicle")."""
+"""Warthog dynamics and power against analytic physics (docs/simulator.md "Vehicle")."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 from uavterrain.sim.vehicle.drive import DT_S, PlannedPath
-from uavterrain.sim.vehicle.warthog import (G_MPS2, WARTHOG, VehicleError, battery_state,
-                                    compute_power_w, compute_wheel_envelopes, equilibrium_state,
-                                    integrate_body_dynamics, rigid_wheel_envelope,
-                                    simulate_vehicle, vegetation_drag_n)
+from uavterrain.sim.vehicle.warthog import (
+    G_MPS2,
+    WARTHOG,
+    VehicleError,
+    battery_state,
+    compute_power_w,
+    compute_wheel_envelopes,
+    equilibrium_state,
+    integrate_body_dynamics,
+    rigid_wheel_envelope,
+    simulate_vehicle,
+    vegetation_drag_n,
+)
 from uavterrain.sim.world.world import flat_world
 
 V = WARTHOG
@@ -48,7 +59,7 @@ def test_parameters_match_sim_md():
     assert (V.length_m, V.width_m, V.height_m) == (1.52, 1.38, 0.83)
     assert (V.tyre_stiffness_npm, V.tyre_damping_nspm, V.rocker_limit_rad) == (35e3, 600.0, 0.15)
     assert V.heave_frequency_hz == pytest.approx(3.18, abs=0.01)
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         V.mass_kg = 1.0
 
 

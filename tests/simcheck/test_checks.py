@@ -11,7 +11,10 @@ from uavterrain.simcheck.checks import learned_against_oracle
 def test_gap_closed_is_the_share_of_the_constant_to_oracle_gap() -> None:
     floor = pd.DataFrame({"experiment": ["whole"] * 3, "metric": ["m_z", "m_omega", "m_p"],
                           "rmse_oracle": [0.10, 0.09, 0.03]})
-    cell = lambda rmse: {"rmse": rmse, "constant": 0.20}
+
+    def cell(rmse):
+        return {"rmse": rmse, "constant": 0.20}
+
     metrics = {"rmse": {"spatial": {"whole": {
         "ugv": {"m_z": cell(0.15), "m_omega": cell(0.20), "m_p": cell(0.03)},
         "uav": {"m_z": cell(0.22), "m_omega": cell(0.09), "m_p": cell(0.115)}}}}}

@@ -7,21 +7,29 @@ import pandas as pd
 import pytest
 
 from uavterrain.dataset.labels import LabelConfig, compute_labels
-from uavterrain.sim.record.campaign import site_streams
 from uavterrain.sim.config import DriveConfig, WorldConfig
-from uavterrain.sim.world.materials import MATERIAL_INDEX
-from uavterrain.simcheck.oracle import (OracleError, assign_block_folds, fit_ridge, compute_oracle_floor,
-                                   extract_patch_features)
+from uavterrain.sim.record.campaign import site_streams
 from uavterrain.sim.vehicle.proprioception import simulate_proprioception
+from uavterrain.sim.world.materials import MATERIAL_INDEX
 from uavterrain.sim.world.terrain import build_site_world
 from uavterrain.sim.world.world import flat_world
+from uavterrain.simcheck.oracle import (
+    OracleError,
+    assign_block_folds,
+    compute_oracle_floor,
+    extract_patch_features,
+    fit_ridge,
+)
+
+from warthog import ROBOT
 
 T0 = 1_693_400_000.0
 LABELS = LabelConfig.from_params({
-    "robot_length_m": 1.52, "speed_mps": 1.5, "max_gap_factor": 1.5, "omega_aggregation": "mean",
+    "speed_mps": 1.5, "max_gap_factor": 1.5, "omega_aggregation": "mean",
     "vibration": {"band_hz": [1.0, 30.0], "nperseg": 100, "noverlap": 50, "window": "hann",
                   "detrend": "linear", "integration": "trapezoid"},
-    "smoothing": {"sigma_poi": 0.5, "truncate": 4.0, "max_step_m": 0.45, "max_step_s": 1.0}})
+    "smoothing": {"sigma_poi": 0.5, "truncate": 4.0, "max_step_m": 0.45, "max_step_s": 1.0}},
+    ROBOT)
 
 
 def rtk_pois(rec, session: str, terrain: str, spacing_m: float = 0.30) -> pd.DataFrame:

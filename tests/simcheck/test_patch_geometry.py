@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from uavterrain.simcheck.patch_geometry import cast_to_ground
 from uavterrain.sim.world.world import flat_world
+from uavterrain.simcheck.patch_geometry import cast_to_ground
 
 
 def test_rays_meet_flat_ground_where_the_line_does() -> None:

@@ -7,12 +7,21 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from uavterrain.sync.attitude import (ATTITUDE_COLUMNS, AttitudeConfig, AttitudeError,
-                                 estimate_attitude, kinematic_acceleration,
-                                 quaternion_from_gravity, read_attitude,
-                                 roll_pitch_from_quaternions, rotation_ground_robot,
-                                 write_attitudes)
 from uavterrain.core.geometry import rotation_from_rpy
+from uavterrain.sync.attitude import (
+    ATTITUDE_COLUMNS,
+    AttitudeConfig,
+    AttitudeError,
+    estimate_attitude,
+    kinematic_acceleration,
+    quaternion_from_gravity,
+    read_attitude,
+    roll_pitch_from_quaternions,
+    rotation_ground_robot,
+    write_attitudes,
+)
+
+from warthog import ROBOT
 
 G = 9.81
 RATE_HZ = 100.0
@@ -128,9 +137,9 @@ def test_bad_input_is_named() -> None:
     with pytest.raises(AttitudeError, match="madgwick_gain"):
         AttitudeConfig.from_params({"madgwick_gain": -1, "init_window_s": 1,
                                     "accel_lowpass_hz": 1.0, "compensate_acceleration": True,
-                                    "odom_smoothing_s": 0.2, "imu_position_m": [0, 0, 0]})
+                                    "odom_smoothing_s": 0.2}, ROBOT)
     with pytest.raises(AttitudeError, match="exactly"):
-        AttitudeConfig.from_params({"madgwick_gain": 0.01})
+        AttitudeConfig.from_params({"madgwick_gain": 0.01}, ROBOT)
     with pytest.raises(AttitudeError, match="increasing"):
         estimate_attitude(np.zeros(3), np.ones((3, 3)), np.ones((3, 3)), PLAIN)
 
@@ -150,9 +159,8 @@ def test_write_attitudes_reads_interim_and_writes_one_table_per_session(tmp_path
     pd.DataFrame({"t": t[::5], "v": np.zeros(n // 5), "omega": np.zeros(n // 5)}
                  ).to_parquet(session / "wheel_odom.parquet")
     section = {"madgwick_gain": 0.01, "init_window_s": 0.5, "accel_lowpass_hz": 1.0,
-               "compensate_acceleration": True, "odom_smoothing_s": 0.25,
-               "imu_position_m": [0.3, 0.0, 0.55]}
-    written = write_attitudes(section, interim_dir=tmp_path / "interim",
+               "compensate_acceleration": True, "odom_smoothing_s": 0.25}
+    written = write_attitudes(section, ROBOT, interim_dir=tmp_path / "interim",
                               attitude_dir=tmp_path / "attitude")
     assert written == {"quarry": tmp_path / "attitude" / "quarry.parquet"}
     table = read_attitude("quarry", tmp_path / "attitude")

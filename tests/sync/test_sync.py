@@ -11,21 +11,31 @@ import pandas as pd
 import pytest
 import yaml
 
-from uavterrain.sync import (MarkerTrack, RobotMotion, SyncConfig, SyncError, check_estimate,
-                             estimate_offset, marker_angle_rad, read_clock_offset, sync_sessions,
-                             yaw_from_gyro)
+from uavterrain.sync import (
+    MarkerTrack,
+    RobotMotion,
+    SyncConfig,
+    SyncError,
+    check_estimate,
+    estimate_offset,
+    marker_angle_rad,
+    read_clock_offset,
+    sync_sessions,
+    yaw_from_gyro,
+)
+
+from warthog import ROBOT
 
 #: the ``sync`` section proposed for params.yaml, minus ``attitude`` (tests/test_attitude.py)
 SECTION = {
-    "marker": {"dictionary": "DICT_4X4_50", "id": 0, "side_m": 0.35, "height_m": 0.83,
-               "upsample": 2},
+    "marker": {"upsample": 2},
     "registration": {"mask_radius_m": 1.6, "max_features": 1500, "min_inliers": 20,
                      "keyframe_overlap": 0.6, "ransac_threshold_m": 0.05},
     "offset": {"window_s": 20.0, "coarse_step_s": 0.1, "min_speed_mps": 0.3,
                "min_motion_overlap": 0.9, "min_frames": 8, "max_residual_m": 0.25,
                "max_heading_residual_deg": 5.0, "max_stderr_s": 0.05, "max_ambiguity": 0.5},
 }
-CONFIG = SyncConfig.from_params(SECTION)
+CONFIG = SyncConfig.from_params(SECTION, ROBOT)
 SHIFT_S = 3.217  # t_robot = t_drone + SHIFT_S
 
 
@@ -95,7 +105,7 @@ def test_known_shift_is_recovered_to_a_fraction_of_the_frame_interval() -> None:
     assert abs(error) < 0.05
     assert abs(error) < 5 * estimate.stderr_s < 0.05
     assert check_estimate(estimate, CONFIG) == []
-    for channel, (offset, stderr) in estimate.alone_s.items():
+    for channel, (offset, _stderr) in estimate.alone_s.items():
         assert abs(offset - true_offset(track)) < 0.05, channel
     assert abs(estimate.channels["track"].scale - 1 / 0.97) < 0.01
     assert estimate.channels["track"].rms < 0.03
@@ -141,17 +151,17 @@ def test_an_uncertain_estimate_is_rejected_with_its_reason() -> None:
 
 def test_config_names_the_bad_key() -> None:
     with pytest.raises(SyncError, match="sync.offset"):
-        SyncConfig.from_params({**SECTION, "offset": {"window_s": 20.0}})
+        SyncConfig.from_params({**SECTION, "offset": {"window_s": 20.0}}, ROBOT)
     with pytest.raises(SyncError, match="dictionary"):
-        SyncConfig.from_params({**SECTION, "marker": {**SECTION["marker"], "dictionary": "X"}})
+        SyncConfig.from_params(SECTION, {**ROBOT, "marker": {**ROBOT["marker"], "dictionary": "X"}})
 
 
 # -- end to end: a rendered drone video over a simulated gravel site ----------------------------
 
 @pytest.fixture(scope="module")
 def rendered_campaign(tmp_path_factory):
-    from uavterrain.sim.record.capture import prepare_session_world, record_drone_video
     from uavterrain.sim.config import DriveConfig, WorldConfig
+    from uavterrain.sim.record.capture import prepare_session_world, record_drone_video
     from uavterrain.sim.vehicle.drone import DroneConfig
     from uavterrain.sim.vehicle.proprioception import simulate_proprioception
     from uavterrain.sim.world.terrain import build_site_world
@@ -192,7 +202,7 @@ def rendered_campaign(tmp_path_factory):
 def test_rendered_session_offset_is_recovered_within_30_ms(rendered_campaign) -> None:
     root, truth = rendered_campaign
     output = root / "sync.yaml"
-    results = {r.session: r for r in sync_sessions(SECTION, raw_dir=root / "raw",
+    results = {r.session: r for r in sync_sessions(SECTION, ROBOT, raw_dir=root / "raw",
                                                    interim_dir=root / "interim", output=output,
                                                    progress=False)}
     gravel = results["gravel"]
@@ -217,8 +227,8 @@ def test_rendered_session_offset_is_recovered_within_30_ms(rendered_campaign) ->
 
 def test_marker_not_visible_is_a_reported_failure(rendered_campaign) -> None:
     root, _ = rendered_campaign
-    section = {**SECTION, "marker": {**SECTION["marker"], "id": 7}}
-    results = {r.session: r for r in sync_sessions(section, raw_dir=root / "raw",
+    robot = {**ROBOT, "marker": {**ROBOT["marker"], "id": 7}}
+    results = {r.session: r for r in sync_sessions(SECTION, robot, raw_dir=root / "raw",
                                                    interim_dir=root / "interim",
                                                    output=root / "sync_hidden.yaml",
                                                    progress=False)}
@@ -229,11 +239,11 @@ def test_marker_not_visible_is_a_reported_failure(rendered_campaign) -> None:
 
 
 def test_params_yaml_sync_section_is_valid() -> None:
-    from uavterrain.sync.attitude import AttitudeConfig
     from uavterrain.core.params import load_params
+    from uavterrain.sync.attitude import AttitudeConfig
 
     params = load_params()
     if "sync" not in params:
         pytest.skip("params.yaml has no sync section yet")
-    SyncConfig.from_params(params["sync"])
-    AttitudeConfig.from_params(params["sync"]["attitude"])
+    SyncConfig.from_params(params["sync"], params["robot"])
+    AttitudeConfig.from_params(params["sync"]["attitude"], params["robot"])

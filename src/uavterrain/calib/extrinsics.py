@@ -26,7 +26,13 @@ import numpy as np
 import yaml
 from scipy.optimize import least_squares
 
-from uavterrain.core.geometry import OPTICAL_FROM_BODY, compose_transform, rpy_from_rotation, se3_inverse
+from uavterrain.core.geometry import (
+    OPTICAL_FROM_BODY,
+    compose_transform,
+    rpy_from_rotation,
+    se3_inverse,
+)
+from uavterrain.core.params import read_yaml_mapping
 
 CAPTURE_FILE = "capture.yaml"
 
@@ -109,15 +115,7 @@ def mount_angles(T_base_cam: np.ndarray) -> dict[str, float]:
 # -- reading the capture folder ----------------------------------------------------------------
 
 def _load_yaml(path: Path) -> dict[str, Any]:
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise CalibrationError(f"cannot read {path}: {err}") from err
-    except yaml.YAMLError as err:
-        raise CalibrationError(f"{path} is not valid YAML: {err}") from err
-    if not isinstance(doc, dict):
-        raise CalibrationError(f"{path} must hold a mapping, got {type(doc).__name__}")
-    return doc
+    return read_yaml_mapping(path, CalibrationError)
 
 
 def _matrix(doc: dict[str, Any], key: str, path: Path) -> np.ndarray:
@@ -333,7 +331,7 @@ class Settings:
     tape_yaw_sigma_deg: float = 0.5
 
     @classmethod
-    def from_params(cls, section: dict[str, Any]) -> "Settings":
+    def from_params(cls, section: dict[str, Any]) -> Settings:
         known = set(cls.__dataclass_fields__)
         unknown, missing = sorted(set(section) - known), sorted(known - set(section))
         if unknown or missing:

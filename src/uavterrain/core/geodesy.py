@@ -31,12 +31,14 @@ from numpy.typing import ArrayLike
 from pyproj import Transformer
 from pyproj.exceptions import ProjError
 
+from uavterrain.core.errors import CoreError
+
 #: WGS84 3-D geographic (lon/lat order with always_xy) and geocentric ECEF
 GEODETIC_CRS = "EPSG:4979"
 ECEF_CRS = "EPSG:4978"
 
 
-class GeodesyError(ValueError):
+class GeodesyError(CoreError, ValueError):
     """An origin or a coordinate is malformed, out of range, or PROJ cannot convert it."""
 
 

@@ -1,6 +1,6 @@
 """Rigid transforms, pinhole projection and plane homographies (kornia-style verb_noun functions).
 
-Conventions (DESIGN.md): a transform ``T_a_b`` (4, 4) maps points from frame ``b`` into frame
+Conventions (docs/design.md): a transform ``T_a_b`` (4, 4) maps points from frame ``b`` into frame
 ``a`` (``p_a = T_a_b @ p_b``); body frames are x forward, y left, z up; camera optical frames are
 z forward, x right, y down; pixel centres sit at integer coordinates (OpenCV), so the pixel
 ``(u, v)`` covers ``[u - 0.5, u + 0.5] x [v - 0.5, v + 0.5]``. Rotations from roll, pitch, yaw
@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from uavterrain.core.errors import CoreError
+
 #: (3, 3) rotation taking vectors of a body frame whose x axis is the viewing direction (x forward,
 #: y left, z up) into the camera optical frame (z forward, x right, y down): ``v_opt = R @ v_body``.
 OPTICAL_FROM_BODY = np.array([[0.0, -1.0, 0.0],
@@ -18,7 +20,7 @@ OPTICAL_FROM_BODY = np.array([[0.0, -1.0, 0.0],
                               [1.0, 0.0, 0.0]])
 
 
-class GeometryError(ValueError):
+class GeometryError(CoreError, ValueError):
     """A matrix or point array has the wrong shape, or a projection is degenerate."""
 
 

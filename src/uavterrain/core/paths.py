@@ -10,10 +10,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from uavterrain.core.errors import CoreError
+
 ROOT_MARKER = "dvc.yaml"
 
 
-class ProjectRootError(RuntimeError):
+class ProjectRootError(CoreError, RuntimeError):
     """No directory holding ``dvc.yaml`` was found."""
 
 

@@ -1,9 +1,9 @@
 """The ``patches`` stage: POIs of every session into ``data/pois.parquet``, their ground and drone
 patches into ``data/patches/`` (see :mod:`uavterrain.dataset.patches` for the layout).
 
-Bad input policy. Errors (:class:`~uavterrain.dataset.patches.PatchError`, naming the session and file):
-bad parameters; no session; a session without its ingested tables, attitude, ground-camera frame
-index or camera_info; a calibration file without ``T_base_cam``; ground frames of another size
+Bad input policy. Errors (:class:`~uavterrain.dataset.patches.PatchError`, naming the session and
+file): bad parameters; no session; a session without its ingested tables, attitude, ground-camera
+frame index or camera_info; a calibration file without ``T_base_cam``; ground frames of another size
 than camera_info says. Counted in ``summary.json`` and skipped: ground frames that do not decode
 (the index's ``ok``) or fall outside the RTK or attitude span; drone frames outside the RTK span
 or without the marker; views out of frame or on the robot's body; a session's drone video when
@@ -25,17 +25,15 @@ import pandas as pd
 import yaml
 from tqdm.auto import tqdm
 
-from uavterrain.dataset import uav as patches_uav
-
-from uavterrain.dataset import ugv as patches_ugv
-
 from uavterrain.core import paths
-from uavterrain.sync.attitude import AttitudeError, read_attitude
+from uavterrain.dataset import uav as patches_uav
+from uavterrain.dataset import ugv as patches_ugv
 from uavterrain.dataset.patches import PatchError, PatchesConfig, PatchStore
 from uavterrain.dataset.pois import PoiError, RobotTrack, make_pois, read_session_track
 from uavterrain.ingest.bags import CameraFrames
 from uavterrain.ingest.sessions import IngestError, SessionSource, discover_sessions
 from uavterrain.sync import SyncError, read_clock_offset, read_drone_video
+from uavterrain.sync.attitude import AttitudeError, read_attitude
 
 POIS_FILE, PATCHES_DIR, CALIBRATION_FILE, SYNC_FILE = ("pois.parquet", "patches",
                                                        "calibration.yaml", "sync.yaml")
@@ -109,8 +107,8 @@ def read_ground_camera(session: str, interim_dir: Path, T_base_cam: np.ndarray
     odd = frames[(frames["width"] != width) | (frames["height"] != height)]
     if len(odd):
         row = odd.iloc[0]
-        raise PatchError(f"session {session}: frame {row['stamp_ns']} ns of topic {row['topic']} is "
-                         f"{row['width']} × {row['height']} px, camera_info says "
+        raise PatchError(f"session {session}: frame {row['stamp_ns']} ns of topic {row['topic']} "
+                         f"is {row['width']} × {row['height']} px, camera_info says "
                          f"{int(width)} × {int(height)}")
     return patches_ugv.GroundCamera(K, int(width), int(height), T_base_cam), frames
 
@@ -171,14 +169,16 @@ def _session_uav(source: SessionSource, stage: StagePaths, config: PatchesConfig
     return counts
 
 
-def extract_patches(section: Mapping[str, Any], marker: Mapping[str, Any], *,
-                    progress: bool = True, **where: Path | None) -> StageResult:
-    """The patches stage. ``section``: params ``patches``; ``marker``: params ``sync.marker``.
+def extract_patches(section: Mapping[str, Any], marker: Mapping[str, Any],
+                    robot: Mapping[str, Any], *, progress: bool = True,
+                    **where: Path | None) -> StageResult:
+    """The patches stage. ``section``: params ``patches``; ``marker``: params ``sync.marker``;
+    ``robot``: params ``robot``.
 
     ``where`` overrides :class:`StagePaths` fields (``raw_dir``, ``interim_dir``, ...).
     Writes ``patches``, then ``pois``; returns what it wrote.
     """
-    config = PatchesConfig.from_params(section, marker)
+    config = PatchesConfig.from_params(section, marker, robot)
     stage = StagePaths.default(**where)
     try:
         sources = [s for s in discover_sessions(stage.raw_dir)

@@ -39,43 +39,25 @@ import numpy as np
 import pandas as pd
 from scipy import signal
 
+from uavterrain.core.contracts import METRICS
+from uavterrain.core.params import ParamsError, read_choice, read_number, require_keys
+from uavterrain.core.robot import RobotConfig
+from uavterrain.dataset.errors import DatasetError
+
 __all__ = ["LABEL_COLUMNS", "METRICS", "LabelConfig", "LabelError", "LabelSet", "SmoothingConfig",
            "VibrationConfig", "check_windows", "compute_bumpiness", "compute_energy",
            "compute_labels", "compute_session_labels", "compute_vibration", "integrate_band",
            "make_gaussian_kernel", "median_by_terrain", "smooth_runs", "split_runs",
            "write_labels"]
 
-METRICS = ("m_z", "m_omega", "m_p")
 LABEL_COLUMNS = ("poi_id", *METRICS, *(f"{m}_raw" for m in METRICS))
 UNITS = {"m_z": "ln(1 + (m/s^2)^2)", "m_omega": "rad/s", "m_p": "J"}
 IMU_COLUMNS, BATTERY_COLUMNS = ("t", "az", "wx", "wy"), ("t", "voltage_v", "current_a")
 POI_COLUMNS = ("poi_id", "session", "t", "x", "y")
 
 
-class LabelError(ValueError):
+class LabelError(DatasetError, ValueError):
     """Label parameters are invalid, or a session's streams cannot be labelled as configured."""
-
-
-def _number(section: Mapping[str, Any], key: str, path: str, low: float = 0.0) -> float:
-    value = section.get(key) if isinstance(section, Mapping) else None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > low:
-        raise LabelError(f"params {path}.{key}: expected a number > {low}, got {value!r}")
-    return float(value)
-
-
-def _choice(section: Mapping[str, Any], key: str, path: str, options: tuple[str, ...]) -> str:
-    value = section.get(key)
-    if value not in options:
-        raise LabelError(f"params {path}.{key}: expected one of {list(options)}, got {value!r}")
-    return str(value)
-
-
-def _exact_keys(section: Any, keys: tuple[str, ...], path: str) -> None:
-    if not isinstance(section, Mapping):
-        raise LabelError(f"params {path}: expected a mapping, got {type(section).__name__}")
-    unknown, missing = sorted(set(section) - set(keys)), [k for k in keys if k not in section]
-    if unknown or missing:
-        raise LabelError(f"params {path}: unknown keys {unknown}, missing keys {missing}")
 
 
 @dataclass(frozen=True)
@@ -92,7 +74,7 @@ class VibrationConfig:
     @classmethod
     def from_params(cls, p: Mapping[str, Any], path: str = "labels.vibration") -> VibrationConfig:
         keys = ("band_hz", "nperseg", "noverlap", "window", "detrend", "integration")
-        _exact_keys(p, keys, path)
+        require_keys(p, keys, path, LabelError)
         band = p["band_hz"]
         if (not isinstance(band, (list, tuple)) or len(band) != 2
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in band)
@@ -109,8 +91,8 @@ class VibrationConfig:
         except (ValueError, TypeError) as err:
             raise LabelError(f"params {path}.window: {err}") from err
         return cls((float(band[0]), float(band[1])), nperseg, noverlap, str(p["window"]),
-                   _choice(p, "detrend", path, ("constant", "linear")),
-                   _choice(p, "integration", path, ("trapezoid", "rectangle")))
+                   read_choice(p, "detrend", path, ("constant", "linear"), LabelError),
+                   read_choice(p, "integration", path, ("trapezoid", "rectangle"), LabelError))
 
 
 @dataclass(frozen=True)
@@ -124,12 +106,9 @@ class SmoothingConfig:
 
     @classmethod
     def from_params(cls, p: Mapping[str, Any], path: str = "labels.smoothing") -> SmoothingConfig:
-        _exact_keys(p, ("sigma_poi", "truncate", "max_step_m", "max_step_s"), path)
-        sigma = p["sigma_poi"]
-        if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or sigma < 0:
-            raise LabelError(f"params {path}.sigma_poi: expected a number >= 0, got {sigma!r}")
-        return cls(float(sigma), _number(p, "truncate", path), _number(p, "max_step_m", path),
-                   _number(p, "max_step_s", path))
+        require_keys(p, ("sigma_poi", "truncate", "max_step_m", "max_step_s"), path, LabelError)
+        return cls(*(read_number(p, key, path, strict_low=key != "sigma_poi", error=LabelError)
+                     for key in ("sigma_poi", "truncate", "max_step_m", "max_step_s")))
 
 
 @dataclass(frozen=True)
@@ -149,12 +128,17 @@ class LabelConfig:
         return self.robot_length_m / self.speed_mps
 
     @classmethod
-    def from_params(cls, p: Mapping[str, Any]) -> LabelConfig:
-        _exact_keys(p, ("robot_length_m", "speed_mps", "max_gap_factor", "omega_aggregation",
-                        "vibration", "smoothing"), "labels")
-        return cls(_number(p, "robot_length_m", "labels"), _number(p, "speed_mps", "labels"),
-                   _number(p, "max_gap_factor", "labels", low=1.0),
-                   _choice(p, "omega_aggregation", "labels", ("mean", "rms")),
+    def from_params(cls, p: Mapping[str, Any], robot: Mapping[str, Any]) -> LabelConfig:
+        """``p``: params ``labels``; ``robot``: params ``robot`` (the window spans its length)."""
+        require_keys(p, ("speed_mps", "max_gap_factor", "omega_aggregation", "vibration",
+                         "smoothing"), "labels", LabelError)
+        try:
+            robot_length_m = RobotConfig.from_params(robot).length_m
+        except ParamsError as err:
+            raise LabelError(str(err)) from err
+        return cls(robot_length_m, read_number(p, "speed_mps", "labels", error=LabelError),
+                   read_number(p, "max_gap_factor", "labels", low=1.0, error=LabelError),
+                   read_choice(p, "omega_aggregation", "labels", ("mean", "rms"), LabelError),
                    VibrationConfig.from_params(p["vibration"]),
                    SmoothingConfig.from_params(p["smoothing"]))
 
@@ -392,10 +376,11 @@ TableReader = Callable[[str, str], pd.DataFrame]
 
 def compute_labels(pois: pd.DataFrame, config: LabelConfig, read: TableReader | None = None,
                    progress: bool = False) -> LabelSet:
-    """Label every POI of ``pois`` (DESIGN.md ``data/pois.parquet``), session by session.
+    """Label every POI of ``pois`` (docs/design.md ``data/pois.parquet``), session by session.
 
     ``read(session, table)`` returns an ingested table (``imu``, ``battery``); by default
-    :func:`uavterrain.ingest.bags.read_table` on ``data/interim``. Labels keep the order of ``pois``.
+    :func:`uavterrain.ingest.bags.read_table` on ``data/interim``. Labels keep the order of
+    ``pois``.
     """
     _require(pois, POI_COLUMNS, "pois table")
     if pois["poi_id"].duplicated().any():

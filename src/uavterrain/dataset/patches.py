@@ -1,5 +1,5 @@
-"""Terrain patches of the points of interest, seen from the robot and from the drone: the ``patches``
-stage (paper Sec. III-B).
+"""Terrain patches of the points of interest, seen from the robot and from the drone: the
+``patches`` stage (paper Sec. III-B).
 
 A patch is the ``size_m`` × ``size_m`` (1.5 m) square of ground centred on a POI and aligned with
 its heading: the travel direction points up (row 0 is the far edge), the robot's right is to the
@@ -52,9 +52,12 @@ import cv2
 import numpy as np
 import pandas as pd
 
+from uavterrain.core.contracts import VIEWS
+from uavterrain.core.params import ParamsError, read_choice, read_number, require_keys
+from uavterrain.core.robot import RobotConfig
+from uavterrain.dataset.errors import DatasetError
 from uavterrain.dataset.pois import PoiConfig, PoiError
 
-VIEWS = ("ugv", "uav")
 #: columns of index.parquet common to both views; view-specific quality fields follow
 INDEX_COLUMNS = ("view_id", "poi_id", "view", "session", "t_frame", "distance_m", "row",
                  "frame", "in_view", "u_px", "v_px", "supersample", "dt_poi_s", "straight")
@@ -67,24 +70,8 @@ QUALITY_COLUMNS = {
 INDEX_FILE, SUMMARY_FILE = "index.parquet", "summary.json"
 
 
-class PatchError(ValueError):
+class PatchError(DatasetError, ValueError):
     """Patches cannot be extracted: bad parameters, missing or malformed inputs."""
-
-
-def _number(section: Mapping[str, Any], key: str, where: str, low: float = 0.0,
-            integer: bool = False) -> float | int:
-    value = section.get(key) if isinstance(section, Mapping) else None
-    kind = int if integer else (int, float)
-    if isinstance(value, bool) or not isinstance(value, kind) or not value > low:
-        what = "an integer" if integer else "a number"
-        raise PatchError(f"params {where}.{key} must be {what} > {low}, got {value!r}")
-    return int(value) if integer else float(value)
-
-
-def _exact_keys(section: Any, keys: tuple[str, ...], where: str) -> Mapping[str, Any]:
-    if not isinstance(section, Mapping) or set(section) != set(keys):
-        raise PatchError(f"params {where} must hold exactly {list(keys)}, got {section!r}")
-    return section
 
 
 @dataclass(frozen=True)
@@ -136,53 +123,45 @@ class PatchesConfig:
     uav: UavConfig
 
     @classmethod
-    def from_params(cls, section: Mapping[str, Any], marker: Mapping[str, Any]) -> PatchesConfig:
-        top = _exact_keys(section, ("pois", "patch", "ugv", "uav"), "patches")
+    def from_params(cls, section: Mapping[str, Any], marker: Mapping[str, Any],
+                    robot: Mapping[str, Any]) -> PatchesConfig:
+        """``section``: params ``patches``; ``marker``: params ``sync.marker`` (how the marker is
+        detected); ``robot``: params ``robot`` (the marker and the body the drone sees)."""
+        top = require_keys(section, ("pois", "patch", "ugv", "uav"), "patches", PatchError)
         try:
             pois = PoiConfig.from_params(top["pois"])
-        except PoiError as err:
+            body = RobotConfig.from_params(robot)
+        except (PoiError, ParamsError) as err:
             raise PatchError(str(err)) from err
-        p = _exact_keys(top["patch"], ("size_m", "size_px", "max_supersample"), "patches.patch")
-        patch = PatchGeometry(_number(p, "size_m", "patches.patch"),
-                              _number(p, "size_px", "patches.patch", 1, integer=True),
-                              _number(p, "max_supersample", "patches.patch", 0, integer=True))
-        g = _exact_keys(top["ugv"], ("max_distance_m", "min_in_view", "upcoming_only"),
-                        "patches.ugv")
+        where = "patches.patch"
+        p = require_keys(top["patch"], ("size_m", "size_px", "max_supersample"), where,
+                         PatchError)
+        patch = PatchGeometry(read_number(p, "size_m", where, error=PatchError),
+                              read_number(p, "size_px", where, low=1, integer=True,
+                                          error=PatchError),
+                              read_number(p, "max_supersample", where, integer=True,
+                                          error=PatchError))
+        where = "patches.ugv"
+        g = require_keys(top["ugv"], ("max_distance_m", "min_in_view", "upcoming_only"), where,
+                         PatchError)
         if not isinstance(g["upcoming_only"], bool):
-            raise PatchError("params patches.ugv.upcoming_only must be true or false, got "
+            raise PatchError(f"params {where}.upcoming_only must be true or false, got "
                              f"{g['upcoming_only']!r}")
-        ugv = UgvConfig(_number(g, "max_distance_m", "patches.ugv"),
-                        _number(g, "min_in_view", "patches.ugv"), g["upcoming_only"])
-        if ugv.min_in_view > 1:
-            raise PatchError(f"params patches.ugv.min_in_view must be <= 1, got {ugv.min_in_view}")
-        a = _exact_keys(top["uav"], ("scale_method", "marker_yaw_deg", "marker_xy_m",
-                                     "body_size_m", "body_margin_m", "max_covered"),
-                        "patches.uav")
-        m = _exact_keys(marker, ("dictionary", "id", "side_m", "height_m", "upsample"),
-                        "sync.marker")
-        if a["scale_method"] not in ("corrected", "paper"):
-            raise PatchError("params patches.uav.scale_method must be corrected or paper, got "
-                             f"{a['scale_method']!r}")
-        pairs = {}
-        for key in ("marker_xy_m", "body_size_m"):
-            v = a[key]
-            if (not isinstance(v, (list, tuple)) or len(v) != 2
-                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
-                raise PatchError(f"params patches.uav.{key} must be two numbers, got {v!r}")
-            pairs[key] = (float(v[0]), float(v[1]))
-        for key in ("marker_yaw_deg", "body_margin_m", "max_covered"):
-            if isinstance(a[key], bool) or not isinstance(a[key], (int, float)):
-                raise PatchError(f"params patches.uav.{key} must be a number, got {a[key]!r}")
-        if not hasattr(cv2.aruco, str(m["dictionary"])):
-            raise PatchError(f"params sync.marker.dictionary: no ArUco dictionary "
-                             f"{m['dictionary']!r}")
-        if isinstance(m["id"], bool) or not isinstance(m["id"], int) or m["id"] < 0:
-            raise PatchError(f"params sync.marker.id must be an integer >= 0, got {m['id']!r}")
-        uav = UavConfig(str(a["scale_method"]), str(m["dictionary"]), int(m["id"]),
-                        _number(m, "side_m", "sync.marker"), _number(m, "height_m", "sync.marker"),
-                        _number(m, "upsample", "sync.marker", 0, integer=True),
-                        float(np.radians(a["marker_yaw_deg"])), pairs["marker_xy_m"],
-                        pairs["body_size_m"], float(a["body_margin_m"]), float(a["max_covered"]))
+        ugv = UgvConfig(read_number(g, "max_distance_m", where, error=PatchError),
+                        read_number(g, "min_in_view", where, high=1.0, error=PatchError),
+                        g["upcoming_only"])
+        where = "patches.uav"
+        a = require_keys(top["uav"], ("scale_method", "body_margin_m", "max_covered"), where,
+                         PatchError)
+        detection = require_keys(marker, ("upsample",), "sync.marker", PatchError)
+        uav = UavConfig(read_choice(a, "scale_method", where, ("corrected", "paper"), PatchError),
+                        body.marker.dictionary, body.marker.id, body.marker.side_m,
+                        body.marker.height_m,
+                        read_number(detection, "upsample", "sync.marker", integer=True,
+                                    error=PatchError),
+                        body.marker.yaw_rad, body.marker.xy_m, body.footprint_m,
+                        read_number(a, "body_margin_m", where, low=None, error=PatchError),
+                        read_number(a, "max_covered", where, low=None, error=PatchError))
         return cls(pois, patch, ugv, uav)
 
 
@@ -205,7 +184,8 @@ def patch_to_world(x_m: float, y_m: float, heading_rad: float, size_m: float,
 
 
 def world_to_robot(x_m: float, y_m: float, heading_rad: float) -> np.ndarray:
-    """(3, 3) rigid map of ENU points ``(x, y, 1)`` into the level robot frame (x forward, y left)."""
+    """(3, 3) rigid map of ENU points ``(x, y, 1)`` into the level robot frame (x forward,
+    y left)."""
     c, s = np.cos(heading_rad), np.sin(heading_rad)
     return np.array([[c, s, -(c * x_m + s * y_m)], [-s, c, s * x_m - c * y_m], [0.0, 0.0, 1.0]])
 

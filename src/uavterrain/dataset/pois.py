@@ -1,4 +1,5 @@
-"""Points of interest along the robot's path, and the robot's pose at any instant (paper Sec. III-B).
+"""Points of interest along the robot's path, and the robot's pose at any instant (paper
+Sec. III-B).
 
 POIs are sampled every ``spacing_m`` (0.30 m) of travelled distance along the RTK path, the
 fixes joined by straight lines (the paper interpolates the pose linearly between fixes), and kept
@@ -38,12 +39,14 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 
+from uavterrain.dataset.errors import DatasetError
+
 POI_COLUMNS = ("poi_id", "session", "terrain", "t", "x", "y", "heading", "run", "s_m")
 #: the smallest RTK sigma assumed for a course fit, m (a stated 0 would give infinite weight)
 MIN_FIX_SIGMA_M = 0.002
 
 
-class PoiError(ValueError):
+class PoiError(DatasetError, ValueError):
     """The tables cannot give POIs (missing columns, too few fixes, bad parameters)."""
 
 

@@ -1,4 +1,5 @@
-"""Ground-camera patches: the robot's front camera projected onto a locally flat ground (Sec. III-B).
+"""Ground-camera patches: the robot's front camera projected onto a locally flat ground
+(Sec. III-B).
 
 At a frame's stamp the robot's pose comes from :class:`uavterrain.dataset.pois.RobotTrack` (RTK
 interpolated, heading of the straight stretch or the bridged gyro) and its roll and pitch from the
@@ -11,10 +12,11 @@ view of each POI, cut by :func:`uavterrain.dataset.patches.warp_patch`.
 Every POI whose patch centre lies within ``max_distance_m`` of the camera centre, horizontally,
 and that has at least ``min_in_view`` of its area in the image is kept (with ``upcoming_only``,
 only POIs the robot reaches after the frame: the path ahead, as the paper's robot saw it; else
-also terrain it drove earlier and sees again from a later run), with ``distance_m`` (that horizontal distance) and quality fields: ``in_view``, the patch
-centre's pixel ``u_px, v_px`` (NaN when outside), the ground footprint of one image pixel there
-along and across the line of sight (``footprint_long_m``, ``footprint_short_m``: what blurs a
-distant patch), the attitude used, ``dt_poi_s`` (POI time − frame time).
+also terrain it drove earlier and sees again from a later run), with ``distance_m`` (that horizontal
+distance) and quality fields: ``in_view``, the patch centre's pixel ``u_px, v_px`` (NaN when
+outside), the ground footprint of one image pixel there along and across the line of sight
+(``footprint_long_m``, ``footprint_short_m``: what blurs a distant patch), the attitude used,
+``dt_poi_s`` (POI time − frame time).
 """
 
 from __future__ import annotations
@@ -128,7 +130,8 @@ def frame_views(image: np.ndarray, camera: GroundCamera, pose: RobotPose, pois: 
                 continue
         centre, w = map_points(H, np.full((1, 2), (patch.size_px - 1) / 2))
         u, v = centre[0]
-        seen = bool(w[0] > 0 and -0.5 <= u <= camera.width - 0.5 and -0.5 <= v <= camera.height - 0.5)
+        seen = bool(w[0] > 0 and -0.5 <= u <= camera.width - 0.5
+                    and -0.5 <= v <= camera.height - 0.5)
         long_m = short_m = np.nan
         if seen:
             long_m, short_m = np.linalg.svd(image_to_ground_jacobian(H_ig, centre[0]),

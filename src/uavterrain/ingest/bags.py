@@ -1,11 +1,12 @@
 """Reading a campaign's raw robot recordings into tidy tables: the ``ingest`` stage.
 
 A session is a folder under ``data/raw/`` holding ``session.yaml`` and ``bag/`` (a ROS 2 bag
-folder, or ROS 1 ``.bag`` files; see :mod:`uavterrain.ingest.sessions`). :func:`ingest_sessions` finds
-them, reads each bag once through rosbags' ``AnyReader`` (types from the bag's own definitions,
-else ROS 2 Humble / ROS 1 Noetic), pulls the quantities that the topic map of ``params.yaml``
-names out of the messages (:mod:`uavterrain.ingest.topicmap`, :mod:`uavterrain.ingest.role_tables`), and writes
-to ``data/interim/<session>/`` (``t``: header stamp, float64 s; ``t_receive``: receive time, s)::
+folder, or ROS 1 ``.bag`` files; see :mod:`uavterrain.ingest.sessions`). :func:`ingest_sessions`
+finds them, reads each bag once through rosbags' ``AnyReader`` (types from the bag's own
+definitions, else ROS 2 Humble / ROS 1 Noetic), pulls the quantities that the topic map of
+``params.yaml`` names out of the messages (:mod:`uavterrain.ingest.topicmap`,
+:mod:`uavterrain.ingest.role_tables`), and writes to ``data/interim/<session>/`` (``t``: header
+stamp, float64 s; ``t_receive``: receive time, s)::
 
     imu.parquet            t, t_receive, ax..az (m/s^2, with gravity), wx..wz (rad/s), qx..qw
     battery.parquet        t, t_receive, voltage_v, current_a (discharge positive), power_w
@@ -48,15 +49,28 @@ from tqdm.auto import tqdm
 
 from uavterrain.core import paths
 from uavterrain.core.atomic import staged_folder
+from uavterrain.ingest.errors import IngestError
 from uavterrain.ingest.frames import FrameError, decode_frame
-from uavterrain.ingest.report import (SessionReport, TopicReport, combine_reports,
-                                      write_json_atomic)
-from uavterrain.ingest.role_tables import RoleCollector, TableError
-from uavterrain.ingest.sessions import (NS_PER_S, SESSION_REQUIRED_KEYS, IngestError, SessionSource,
-                                 discover_sessions, find_bag, locate_bag, open_bag,
-                                 read_session_yaml, session_source)
-from uavterrain.ingest.topicmap import (DEFAULT_STAMP, IMAGE_TYPES, RECEIVE_STAMP, TopicMap,
-                                 parse_topic_map)
+from uavterrain.ingest.report import SessionReport, TopicReport, combine_reports, write_json_atomic
+from uavterrain.ingest.role_tables import RoleCollector, RoleTableError
+from uavterrain.ingest.sessions import (
+    NS_PER_S,
+    SESSION_REQUIRED_KEYS,
+    SessionSource,
+    discover_sessions,
+    find_bag,
+    locate_bag,
+    open_bag,
+    read_session_yaml,
+    session_source,
+)
+from uavterrain.ingest.topicmap import (
+    DEFAULT_STAMP,
+    IMAGE_TYPES,
+    RECEIVE_STAMP,
+    TopicMap,
+    parse_topic_map,
+)
 
 __all__ = ["CameraFrames", "IngestConfig", "IngestError", "SessionSource", "discover_sessions",
            "find_bag", "ingest_session", "ingest_sessions", "iter_camera_frames", "open_bag",
@@ -144,7 +158,7 @@ def read_session(source: SessionSource, config: IngestConfig
             for connection, receive_ns, raw in reader.messages(connections=selected):
                 by_connection[id(connection)].add(receive_ns,
                                                   reader.deserialize(raw, connection.msgtype))
-        except TableError as err:
+        except RoleTableError as err:
             raise IngestError(str(err), session=name, topic=connection.topic,
                               stamp_ns=err.stamp_ns if err.stamp_ns is not None else receive_ns
                               ) from err
@@ -166,7 +180,7 @@ def read_session(source: SessionSource, config: IngestConfig
             continue
         try:
             table, report, used_origin = collector.finish(session=name, enu_origin=origin)
-        except TableError as err:
+        except RoleTableError as err:
             raise IngestError(str(err), session=name, topic=spec.topic,
                               stamp_ns=err.stamp_ns) from err
         origin = used_origin or origin

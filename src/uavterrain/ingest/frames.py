@@ -3,7 +3,7 @@
 The ingest stage indexes frames without keeping their pixels: :func:`inspect_frame` reads a
 frame's size and tells whether it decodes, cheaply (a JPEG is decoded at 1/8 scale, which still
 runs libjpeg over every entropy-coded segment). :func:`decode_frame` gives later stages the pixels
-as RGB uint8, the array convention of DESIGN.md.
+as RGB uint8, the array convention of docs/design.md.
 
 libjpeg recovers from bit errors inside the entropy-coded data, so a JPEG with flipped bits
 decodes (with artefacts) and counts as decodable; a truncated one, one without its SOI/EOI
@@ -17,6 +17,8 @@ from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
+
+from uavterrain.ingest.errors import IngestError
 
 JPEG_SOI = b"\xff\xd8"
 JPEG_EOI = b"\xff\xd9"
@@ -33,7 +35,7 @@ RAW_ENCODINGS: dict[str, tuple[int, int | None]] = {
 }
 
 
-class FrameError(ValueError):
+class FrameError(IngestError, ValueError):
     """A frame's bytes do not decode to the image its message describes."""
 
 

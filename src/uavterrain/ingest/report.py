@@ -28,7 +28,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-NS_PER_S = 1_000_000_000
+from uavterrain.ingest.sessions import NS_PER_S
+
 #: at most this many corrupt-frame stamps are listed per topic (all are counted)
 MAX_LISTED_STAMPS = 100
 

@@ -1,14 +1,15 @@
 """From the deserialised messages of one role to its tidy table (the ingest stage's inner loop).
 
 A :class:`RoleCollector` takes a topic's messages in receive order, pulling only the mapped
-fields out of each (``operator.attrgetter`` on the dotted paths of :mod:`uavterrain.ingest.topicmap`),
-and then builds the role's table: header stamps sorted (a small step back is sorted and counted,
-a larger one is an error), duplicate stamps dropped (the first received is kept), units and
-conventions applied (discharge-positive current, yaw from the quaternion, NavSatFix -> local ENU).
+fields out of each (``operator.attrgetter`` on the dotted paths of
+:mod:`uavterrain.ingest.topicmap`), and then builds the role's table: header stamps sorted (a small
+step back is sorted and counted, a larger one is an error), duplicate stamps dropped (the first
+received is kept), units and conventions applied (discharge-positive current, yaw from the
+quaternion, NavSatFix -> local ENU).
 
 Every table starts with ``t`` (header stamp, float64 s, robot clock) and ``t_receive`` (the bag's
-receive time, s). Errors are :class:`TableError`, carrying the stamp they concern; the caller adds
-the session and topic.
+receive time, s). Errors are :class:`RoleTableError`, carrying the stamp they concern; the caller
+adds the session and topic.
 """
 
 from __future__ import annotations
@@ -22,13 +23,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from uavterrain.ingest.frames import inspect_frame
 from uavterrain.core.geodesy import EnuFrame, GeodesyError, GeodeticPoint
-from uavterrain.ingest.report import (MAX_LISTED_STAMPS, TopicReport, ns_to_s, order_stamps,
-                                      topic_report)
+from uavterrain.ingest.errors import IngestError
+from uavterrain.ingest.frames import inspect_frame
+from uavterrain.ingest.report import (
+    MAX_LISTED_STAMPS,
+    TopicReport,
+    ns_to_s,
+    order_stamps,
+    topic_report,
+)
+from uavterrain.ingest.sessions import NS_PER_S
 from uavterrain.ingest.topicmap import IMAGE_TYPES, RECEIVE_STAMP, RoleMap
 
-NS_PER_S = 1_000_000_000
 #: covariance length -> indices of the position variances (row-major 6x6 pose, 3x3 ENU)
 _VARIANCE_INDEX = {36: (0, 7, 14), 9: (0, 4, 8)}
 #: value columns per role, after ``t`` and ``t_receive``
@@ -36,7 +43,7 @@ IMU_COLUMNS = ("ax", "ay", "az", "wx", "wy", "wz")
 QUATERNION_COLUMNS = ("qx", "qy", "qz", "qw")
 
 
-class TableError(ValueError):
+class RoleTableError(IngestError, ValueError):
     """A message lacks a mapped field, holds a non-number there, or stamps step back too far."""
 
     def __init__(self, message: str, stamp_ns: int | None = None) -> None:
@@ -67,7 +74,7 @@ def _getter(message: Any, msgtype: str, paths: Sequence[str]) -> Callable[[Any],
         try:
             attrgetter(path)(message)
         except AttributeError as err:
-            raise TableError(f"field {path!r} is not in {msgtype}: "
+            raise RoleTableError(f"field {path!r} is not in {msgtype}: "
                              f"{_missing_path(message, path)}") from err
     if not paths:
         return lambda m: ()
@@ -78,7 +85,7 @@ def _getter(message: Any, msgtype: str, paths: Sequence[str]) -> Callable[[Any],
 def _check_numbers(values: tuple, paths: Sequence[str], msgtype: str) -> None:
     for path, value in zip(paths, values):
         if not isinstance(value, (Real, np.number)):
-            raise TableError(f"field {path!r} of {msgtype} is a {type(value).__name__}, "
+            raise RoleTableError(f"field {path!r} of {msgtype} is a {type(value).__name__}, "
                              "not a number")
 
 
@@ -106,7 +113,7 @@ class RoleCollector:
                 stamp = attrgetter(stamp_path)(message)
                 stamp.sec, stamp.nanosec  # noqa: B018 - a builtin Time, checked once
             except AttributeError as err:
-                raise TableError(f"stamp {stamp_path!r} of {self.msgtype} is not a "
+                raise RoleTableError(f"stamp {stamp_path!r} of {self.msgtype} is not a "
                                  f"builtin Time: {_missing_path(message, stamp_path)}; map "
                                  f"'stamp: {RECEIVE_STAMP}' for header-less messages") from err
             self._stamp = attrgetter(stamp_path)
@@ -135,7 +142,7 @@ class RoleCollector:
         cov = _getter(message, self.msgtype, (cov_path,))
         size = len(cov(message)[0])
         if size not in _VARIANCE_INDEX:
-            raise TableError(f"covariance {cov_path!r} of {self.msgtype} has {size} values; "
+            raise RoleTableError(f"covariance {cov_path!r} of {self.msgtype} has {size} values; "
                              "expected 36 (pose 6x6) or 9 (ENU 3x3)")
         i, j, k = _VARIANCE_INDEX[size]
 
@@ -153,7 +160,7 @@ class RoleCollector:
             stamp = self._stamp(message)
             stamp_ns = stamp.sec * NS_PER_S + stamp.nanosec
             if stamp_ns <= 0:
-                raise TableError("header stamp is zero: the driver does not set it (map "
+                raise RoleTableError("header stamp is zero: the driver does not set it (map "
                                  f"'stamp: {RECEIVE_STAMP}' to use the receive time)",
                                  receive_ns)
         self.stamp_ns.append(stamp_ns)
@@ -170,9 +177,10 @@ class RoleCollector:
         stamps = np.asarray(self.stamp_ns, dtype=np.int64)
         order = order_stamps(stamps)
         if order.largest_backstep_ns > self.tolerance_ns:
-            raise TableError(f"header stamps go back {order.largest_backstep_ns / NS_PER_S:.6f} s "
-                             f"(tolerance {self.tolerance_ns / NS_PER_S} s)",
-                             order.backstep_at_ns)
+            raise RoleTableError(f"header stamps go back "
+                                 f"{order.largest_backstep_ns / NS_PER_S:.6f} s "
+                                 f"(tolerance {self.tolerance_ns / NS_PER_S} s)",
+                                 order.backstep_at_ns)
         index = order.order[order.keep]
         stamp_ns = stamps[index]
         receive_ns = np.asarray(self.receive_ns, dtype=np.int64)[index]
@@ -271,7 +279,7 @@ def _geodetic_to_enu(lla: np.ndarray, origin: GeodeticPoint | None
     try:
         enu[valid] = EnuFrame(origin).from_geodetic(lla[valid, 0], lla[valid, 1], lla[valid, 2])
     except GeodesyError as err:
-        raise TableError(f"cannot convert the fixes to ENU: {err}") from err
+        raise RoleTableError(f"cannot convert the fixes to ENU: {err}") from err
     return enu, origin
 
 

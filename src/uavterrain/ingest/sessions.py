@@ -23,6 +23,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from uavterrain.core.geodesy import GeodesyError, GeodeticPoint, as_geodetic_point
+from uavterrain.ingest.errors import IngestError
 
 NS_PER_S = 1_000_000_000
 SESSION_FILE = "session.yaml"
@@ -32,18 +33,6 @@ NON_SESSION_FOLDERS = frozenset({"calibration", "campus"})
 #: types for bags that carry no message definitions
 DEFAULT_STORES = {"rosbag1": Stores.ROS1_NOETIC, "rosbag2": Stores.ROS2_HUMBLE}
 
-
-class IngestError(RuntimeError):
-    """A session cannot be ingested; the message names the session, topic and stamp."""
-
-    def __init__(self, message: str, *, session: str | None = None, topic: str | None = None,
-                 stamp_ns: int | None = None, path: Path | str | None = None) -> None:
-        self.session, self.topic, self.stamp_ns, self.path = session, topic, stamp_ns, path
-        where = [f"session {session}" if session else "", f"topic {topic}" if topic else "",
-                 f"t = {stamp_ns // NS_PER_S}.{stamp_ns % NS_PER_S:09d} s"
-                 if stamp_ns is not None else "", f"{path}" if path else ""]
-        prefix = ", ".join(w for w in where if w)
-        super().__init__(f"{prefix}: {message}" if prefix else message)
 
 
 @dataclass(frozen=True)

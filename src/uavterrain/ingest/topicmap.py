@@ -30,6 +30,8 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from uavterrain.ingest.errors import IngestError
+
 ROLES = ("imu", "battery", "wheel_odom", "rtk", "ground_camera", "camera_info")
 #: the stamp field that is not a field: the bag's receive time, for header-less messages
 RECEIVE_STAMP = "receive"
@@ -80,7 +82,7 @@ IMAGE_TYPES = {"sensor_msgs/msg/CompressedImage": "compressed", "sensor_msgs/msg
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 
 
-class TopicMapError(ValueError):
+class TopicMapError(IngestError, ValueError):
     """The topic map in params.yaml is malformed: unknown role or key, wrong field count."""
 
 

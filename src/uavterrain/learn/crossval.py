@@ -25,6 +25,7 @@
 from __future__ import annotations
 
 import copy
+import json
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
@@ -35,7 +36,9 @@ import numpy as np
 import pandas as pd
 import torch
 
-from uavterrain.learn.dataset import METRICS, LabelScaler, PatchDataset, paired_poi_ids
+from uavterrain.core.contracts import METRICS, VIEWS
+from uavterrain.learn.dataset import LabelScaler, PatchDataset, paired_poi_ids
+from uavterrain.learn.errors import LearnError
 from uavterrain.learn.folds import (
     random_folds,
     spatial_folds,
@@ -44,23 +47,21 @@ from uavterrain.learn.folds import (
     validation_split,
 )
 from uavterrain.learn.model import TerrainPredictor
+from uavterrain.learn.precision import REQUESTED_PRECISIONS, PrecisionError, choose_precision
+from uavterrain.learn.scoring import score_folds
 from uavterrain.learn.training import fit_logit_calibration, predict, save_checkpoint, train_model
 
 WHOLE = "whole"
 SPLITS = ("random", "spatial")
-VIEWS = ("ugv", "uav")
-#: DESIGN.md's columns, plus two reference predictors fitted on the same training POIs:
+#: docs/design.md's columns, plus two reference predictors fitted on the same training POIs:
 #: ``constant`` (their mean label) and ``terrain_mean`` (the mean label of the POI's terrain)
 PREDICTION_COLUMNS = ("experiment", "split", "fold", "view", "metric", "poi_id", "terrain",
                       "label", "prediction", "constant", "terrain_mean")
-#: below this patch size ResNet18 ends in 1 x 1 feature maps, whose batch-norm statistics in bf16
-#: turned NaN in 2–3 of 30 short trainings (none of 30 at 64 px)
-BF16_MIN_SIZE_PX = 64
 #: the session column groups POIs into separate planes (each site has its own ENU origin)
 GROUP_COLUMN = "session"
 
 
-class CrossValError(ValueError):
+class CrossValError(LearnError, ValueError):
     """The cross-validation cannot be planned or run with these parameters or data."""
 
 
@@ -106,7 +107,8 @@ class CrossValConfig:
     def check(self) -> None:
         choices = {"spatial_rows": ("whole", "all"), "networks": ("joint", "per_metric"),
                    "subset_init": ("scratch", "whole", "recalibrate"),
-                   "head_init": ("mean", "random"), "save_models": ("none", "whole", "all")}
+                   "head_init": ("mean", "random"), "save_models": ("none", "whole", "all"),
+                   "precision": REQUESTED_PRECISIONS}
         for key, options in choices.items():
             if getattr(self, key) not in options:
                 raise CrossValError(f"train.{key} must be one of {options}, "
@@ -163,12 +165,15 @@ def plan_experiments(config: CrossValConfig, terrains: list[str]) -> list[Experi
     return plan
 
 
-def make_folds(pois: pd.DataFrame, split: str, config: CrossValConfig) -> list[list[str]]:
-    """Held-out POI ids of each fold over all paired ``pois`` (poi_id, session, x, y)."""
+def make_folds(pois: pd.DataFrame, split: str, config: CrossValConfig,
+               patch_size_m: float) -> list[list[str]]:
+    """Held-out POI ids of each fold over all paired ``pois`` (poi_id, session, x, y); a spatial
+    fold keeps its patches (``patch_size_m`` wide) off every other fold's."""
     rng = np.random.default_rng((config.seed, SPLITS.index(split)))
     if split == "random":
         return random_folds(pois["poi_id"].tolist(), config.folds, rng)
-    return spatial_folds(pois, config.folds, config.block_m, rng, group_column=GROUP_COLUMN)
+    return spatial_folds(pois, config.folds, config.block_m, rng, patch_size_m,
+                         group_column=GROUP_COLUMN)
 
 
 def paired_pois(data: CrossValData, ugv_max_distance_m: float) -> pd.DataFrame:
@@ -181,11 +186,11 @@ def paired_pois(data: CrossValData, ugv_max_distance_m: float) -> pd.DataFrame:
     return data.pois.set_index("poi_id").loc[[p for p in paired if p in labelled]].reset_index()
 
 
-def spatial_fold_draws(pois: pd.DataFrame, config: CrossValConfig,
-                       draws: int) -> list[list[list[str]]]:
+def spatial_fold_draws(pois: pd.DataFrame, config: CrossValConfig, draws: int,
+                       patch_size_m: float) -> list[list[list[str]]]:
     """``draws`` spatial partitions of ``pois`` (:func:`make_folds` under the seeds
     ``config.seed``, ``config.seed + 1``, ...): draw 0 is the one the networks are trained on."""
-    return [make_folds(pois, "spatial", replace(config, seed=config.seed + k))
+    return [make_folds(pois, "spatial", replace(config, seed=config.seed + k), patch_size_m)
             for k in range(draws)]
 
 
@@ -204,6 +209,8 @@ class CrossValResult:
     predictions: pd.DataFrame  # PREDICTION_COLUMNS
     history: pd.DataFrame      # experiment, split, view, network, fold, epoch, train_loss, val_loss
     timings: pd.DataFrame      # experiment, split, view, seconds, images
+    precision: str = "fp32"    # what every network ran in: train.crossval.precision resolved
+    precision_reason: str = ""  # why: auto's rule, or "set explicitly"
 
 
 @dataclass(frozen=True)
@@ -214,6 +221,7 @@ class CrossValData:
     arrays: Mapping[str, np.ndarray]
     labels: pd.DataFrame
     pois: pd.DataFrame
+    patch_size_m: float     # the side of every patch on the ground, as the patches stage cut it
 
 
 def _fold_seed(config: CrossValConfig, experiment: Experiment, fold: int, salt: int) -> int:
@@ -241,12 +249,14 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
     terrains = sorted(pois["terrain"].unique())
     plan = plan_experiments(config, terrains)
     size_px = _size_px(config, data.arrays)
-    if config.precision == "bf16" and size_px < BF16_MIN_SIZE_PX:
-        raise CrossValError(f"train.crossval.precision bf16 needs patches of at least "
-                            f"{BF16_MIN_SIZE_PX} px, got {size_px}: below, ResNet18's last "
-                            "feature maps are 1 x 1 and their bf16 batch-norm statistics turn "
-                            "NaN now and then; use fp32")
-    whole_folds = {split: make_folds(pois, split, config) for split in config.splits}
+    try:
+        choice = choose_precision(config.precision, device, size_px=size_px)
+    except PrecisionError as err:
+        raise CrossValError(f"train.crossval.precision {err}") from err
+    precision = choice.precision
+    print(f"cross-validation on {device}: {choice.describe()}", flush=True)
+    whole_folds = {split: make_folds(pois, split, config, data.patch_size_m)
+                   for split in config.splits}
     whole_states: dict[tuple[str, str, int, tuple[str, ...]], dict[str, torch.Tensor]] = {}
     rows: list[pd.DataFrame] = []
     history: list[dict[str, Any]] = []
@@ -271,7 +281,7 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
             else:
                 train_ids, val_ids = spatial_validation_split(
                     pois, train_val, config.validation_fraction, config.block_m, split_rng,
-                    group_column=GROUP_COLUMN)
+                    data.patch_size_m, group_column=GROUP_COLUMN)
             for view in VIEWS:
                 max_distance = config.ugv_max_distance_m if view == "ugv" else None
                 started, images = time.perf_counter(), 0
@@ -295,7 +305,7 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
                         model.load_state_dict(whole_states[start_key])
                         if config.subset_init == "recalibrate":
                             fit_history = recalibrate_to_rows(model, train_ds, val_ds, device,
-                                                              config.precision)
+                                                              precision)
                             images += len(train_ds) + len(val_ds)
                     elif config.head_init == "mean":
                         model.start_at_mean(constant)
@@ -303,14 +313,14 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
                     if epochs > 0:
                         model, trained = train_model(
                             model, train_ds, val_ds, epochs, config.batch_size, lr, seed,
-                            device, progress=False, precision=config.precision,
+                            device, progress=False, precision=precision,
                             schedule=config.schedule)
                         fit_history = fit_history + trained
                     images += epochs * (len(train_ds) + len(val_ds)) + len(test_ds)
                     if experiment.name == WHOLE:
                         whole_states[start_key] = {k: v.detach().cpu().clone()
                                                    for k, v in model.state_dict().items()}
-                    predicted = predict(model, test_ds, device, precision=config.precision)
+                    predicted = predict(model, test_ds, device, precision=precision)
                     by_terrain = terrain_mean_prediction(scaler, data.labels, train_val,
                                                          terrain_of)
                     rows.append(_prediction_rows(experiment, fold, view, metrics, test_ds,
@@ -337,7 +347,8 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
     if bar is not None:
         bar.close()
     predictions = pd.concat(rows, ignore_index=True)[list(PREDICTION_COLUMNS)]
-    return CrossValResult(predictions, pd.DataFrame(history), pd.DataFrame(timings))
+    return CrossValResult(predictions, pd.DataFrame(history), pd.DataFrame(timings),
+                          precision=precision, precision_reason=choice.reason)
 
 
 def recalibrate_to_rows(model: TerrainPredictor, train_ds: PatchDataset, val_ds: PatchDataset,
@@ -423,7 +434,13 @@ def read_crossval_data(data_dir: Path) -> CrossValData:
         lacking = [c for c in columns if c not in table.columns]
         if lacking:
             raise CrossValError(f"{data_dir / name} lacks the columns {lacking}")
-    return CrossValData(index, arrays, labels, pois)
+    try:
+        summary = json.loads((data_dir / "patches" / "summary.json").read_text(encoding="utf-8"))
+        patch_size_m = float(summary["patch"]["size_m"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise CrossValError(f"{data_dir / 'patches' / 'summary.json'} does not state the patch "
+                            f"size (patch.size_m): {err}") from err
+    return CrossValData(index, arrays, labels, pois, patch_size_m)
 
 
 __all__ = [
@@ -441,9 +458,40 @@ __all__ = [
     "paired_pois",
     "plan_experiments",
     "read_crossval_data",
+    "read_crossval_result",
     "recalibrate_to_rows",
     "restrict_folds",
     "run_crossval",
     "spatial_fold_draws",
     "terrain_mean_prediction",
+    "write_crossval_tables",
 ]
+
+
+def write_crossval_tables(result: CrossValResult, folder: Path) -> None:
+    """The stage's tables in ``folder`` (``results/cv``): predictions, history, timings, the fold
+    scores, and one small CSV per Whole-row validation curve under ``plots/`` for ``dvc plots``."""
+    result.predictions.to_parquet(folder / "predictions.parquet", index=False)
+    result.history.to_csv(folder / "history.csv", index=False)
+    result.timings.to_csv(folder / "timings.csv", index=False)
+    score_folds(result.predictions).to_csv(folder / "fold_scores.csv", index=False)
+    (folder / "plots").mkdir(exist_ok=True)
+    whole = result.history[result.history["experiment"] == WHOLE]
+    for (split, view), curve in whole.groupby(["split", "view"]):
+        wide = curve.pivot_table(index="epoch", columns="fold", values="val_loss")
+        wide.columns = [f"val_loss_fold{f}" for f in wide.columns]
+        wide.reset_index().to_csv(folder / "plots" / f"whole_{split}_{view}.csv", index=False)
+
+
+def read_crossval_result(folder: Path) -> CrossValResult:
+    """What :func:`write_crossval_tables` and the stage's ``metrics.json`` hold, read back."""
+    try:
+        run = json.loads((folder / "metrics.json").read_text(encoding="utf-8")).get("run", {})
+        return CrossValResult(pd.read_parquet(folder / "predictions.parquet"),
+                              pd.read_csv(folder / "history.csv"),
+                              pd.read_csv(folder / "timings.csv"),
+                              precision=run.get("precision", "unknown"),
+                              precision_reason=run.get("precision_reason", ""))
+    except (OSError, ValueError) as err:
+        raise CrossValError(f"cannot read the cross-validation results in {folder}: {err}; "
+                            "run dvc repro train") from err

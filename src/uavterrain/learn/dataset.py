@@ -18,14 +18,11 @@ import pandas as pd
 import torch
 import torch.nn.functional as F
 
-METRICS = ("m_z", "m_omega", "m_p")
+from uavterrain.core.contracts import METRICS
+from uavterrain.learn.errors import LearnError
 
 
-#: side of a patch on the ground (patches.patch.size_m); the default overlap distance uses it
-PATCH_SIZE_M = 1.5
-
-
-class DataError(ValueError):
+class DataError(LearnError, ValueError):
     """Training data cannot be assembled: bad arguments, missing labels or views."""
 
 
@@ -129,7 +126,7 @@ def prepare_patch(patch: np.ndarray, size_px: int) -> torch.Tensor:
 class PatchDataset(torch.utils.data.Dataset):
     """One item per POI: ``(image (3, S, S) float32, target (M,) float32)``.
 
-    ``index``: the patch index (DESIGN.md); ``array``: that view's ``(N, P, P, 3)`` uint8 store
+    ``index``: the patch index (docs/design.md); ``array``: that view's ``(N, P, P, 3)`` uint8 store
     (rows: the index's ``row``); ``labels``: ``data/labels.parquet``; ``scaler``: fitted on the
     training POIs, it fixes the metrics and their order. The view drawn for item ``i`` is
     ``Generator((rng_seed, epoch, i))``'s choice among the POI's views; :meth:`set_epoch` moves to

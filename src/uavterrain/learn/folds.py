@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from uavterrain.learn.dataset import PATCH_SIZE_M, DataError
+from uavterrain.learn.dataset import DataError
 
 
 def _check_k(k: int, n: int) -> None:
@@ -31,7 +31,7 @@ def random_folds(poi_ids: Sequence[str], k: int, rng: np.random.Generator) -> li
     return [sorted(ids[i] for i in part) for part in np.array_split(order, k)]
 
 
-def overlap_distance_m(size_m: float = PATCH_SIZE_M) -> float:
+def overlap_distance_m(size_m: float) -> float:
     """Two squares of side ``size_m`` can intersect only if their centres are closer than their
     circumradii summed, ``size_m·√2``, whatever their headings: beyond it they cannot share
     ground."""
@@ -53,7 +53,7 @@ def block_cells(pois: pd.DataFrame, block_m: float, group_column: str | None,
 
 
 def spatial_folds(pois: pd.DataFrame, k: int, block_m: float, rng: np.random.Generator,
-                  size_m: float = PATCH_SIZE_M,
+                  size_m: float,
                   group_column: str | None = None) -> list[list[str]]:
     """Held-out folds made of whole blocks of ground, with no overlapping patches across folds.
 
@@ -72,8 +72,8 @@ def spatial_folds(pois: pd.DataFrame, k: int, block_m: float, rng: np.random.Gen
         if column not in pois.columns:
             raise DataError(f"pois lack the column {column!r}")
     if not block_m > overlap_distance_m(size_m):
-        raise DataError(f"block_m must exceed the overlap distance {overlap_distance_m(size_m):.2f} m"
-                        f", got {block_m!r}")
+        raise DataError(f"block_m must exceed the overlap distance "
+                        f"{overlap_distance_m(size_m):.2f} m, got {block_m!r}")
     _check_k(k, len(pois))
     ids = pois["poi_id"].to_numpy()
     xy, group, codes, uniques = block_cells(pois, block_m, group_column, sort=True)
@@ -129,7 +129,7 @@ def validation_split(train_ids: Sequence[str], fraction: float = 0.1,
 
 def spatial_validation_split(pois: pd.DataFrame, train_ids: Sequence[str], fraction: float,
                              block_m: float, rng: np.random.Generator,
-                             size_m: float = PATCH_SIZE_M,
+                             size_m: float,
                              group_column: str | None = None) -> tuple[list[str], list[str]]:
     """``(train, validation)`` for the spatial split mode: the validation share is made of whole
     blocks too, so the checkpoint is chosen on ground the model has not seen, as it will be

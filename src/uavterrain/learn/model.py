@@ -15,11 +15,13 @@ import torch
 from torch import nn
 from torchvision.models import resnet18
 
+from uavterrain.learn.errors import LearnError
+
 #: widths of the head's layers after the backbone's 512 features
 HEAD_WIDTHS = (256, 64)
 
 
-class ModelError(ValueError):
+class ModelError(LearnError, ValueError):
     """The predictor cannot be built: bad arguments or an unusable weights file."""
 
 
@@ -46,13 +48,15 @@ def load_backbone_weights(backbone: nn.Module, weights_path: str | Path) -> None
     path = Path(weights_path)
     if not path.is_file():
         raise ModelError(f"backbone weights file {path} does not exist (weights are never "
-                         "downloaded: place a torchvision ResNet18 state dict there or set it to null)")
+                         "downloaded: place a torchvision ResNet18 state dict there or set it to "
+                         "null)")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises several unrelated types for a bad file
         raise ModelError(f"cannot read backbone weights {path}: {err}") from err
     if not isinstance(state, dict):
-        raise ModelError(f"backbone weights {path} must hold a state dict, got {type(state).__name__}")
+        raise ModelError(f"backbone weights {path} must hold a state dict, "
+                         f"got {type(state).__name__}")
     state = {k: v for k, v in state.items() if not k.startswith("fc.")}
     try:
         missing, unexpected = backbone.load_state_dict(state, strict=False)

@@ -18,11 +18,13 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, special
 
+from uavterrain.learn.errors import LearnError
+
 FEATURES = ("r_mean", "g_mean", "b_mean", "r_std", "g_std", "b_std", "grad_mean", "grad_std",
             "laplace_mean", "p10", "p50", "p90")
 
 
-class ProbeError(ValueError):
+class ProbeError(LearnError, ValueError):
     """The probe's inputs do not line up."""
 
 
@@ -220,7 +222,8 @@ def summarise_fold_draws(table: pd.DataFrame, by: Sequence[str] = ("input", "met
 
 def share_all_below(table: pd.DataFrame, group: Sequence[str] = ("input",)) -> pd.Series:
     """Per ``group``: the share of draws in which *every* row of the draw (each metric, and each
-    view when the table has several) is below the constant: the form of issue 6's criterion.
+    view when the table has several) is below the constant: the strictest form of the spatial
+    criterion.
 
     >>> rows = pd.DataFrame({"input": "x", "draw": [0, 0, 1, 1], "metric": ["a", "b"] * 2,
     ...                      "ratio_to_constant": [0.9, 0.99, 0.9, 1.01]})
@@ -229,3 +232,65 @@ def share_all_below(table: pd.DataFrame, group: Sequence[str] = ("input",)) -> p
     """
     worst = table.groupby([*group, "draw"])["ratio_to_constant"].max()
     return (worst < 1.0).groupby(level=list(range(len(group)))).mean()
+
+
+def poi_statistics(index: pd.DataFrame, arrays: Mapping[str, np.ndarray],
+                   ugv_max_distance_m: float, views_per_poi: int = 3) -> dict[str, pd.DataFrame]:
+    """Per view, the :data:`FEATURES` of each POI: the mean over its first ``views_per_poi``
+    stored views (the views of a POI differ little), UGV views within ``ugv_max_distance_m``
+    only, as the networks see them. Index: ``poi_id``."""
+    stats = {}
+    for view, patches in arrays.items():
+        rows = index[index["view"] == view]
+        if view == "ugv":
+            rows = rows[rows["distance_m"] <= ugv_max_distance_m]
+        rows = rows.sort_values("row").groupby("poi_id").head(views_per_poi)
+        stats[view] = pd.DataFrame(patch_statistics(patches[rows["row"].to_numpy()]),
+                                   index=rows["poi_id"].to_numpy(),
+                                   columns=list(FEATURES)).groupby(level=0).mean()
+    return stats
+
+
+def probe_on_folds(held_out: pd.DataFrame, stats: Mapping[str, pd.DataFrame],
+                   labels: pd.DataFrame) -> pd.DataFrame:
+    """The ridge probes on the networks' own folds, beside them.
+
+    ``held_out``: one row per held-out POI of one network cell (columns ``split``, ``fold``,
+    ``poi_id``, ``terrain``: e.g. the Whole row's UAV M_z predictions); ``stats``:
+    :func:`poi_statistics`; ``labels`` indexed by ``poi_id``. Per view, split, metric and input
+    (``statistics``, ``statistics + terrain``, ``terrain only``): ``ratio_to_constant``.
+    """
+    rows = []
+    for view, table in stats.items():
+        for split, split_rows in held_out.groupby("split"):
+            ids = split_rows["poi_id"].to_numpy()
+            position = pd.Series(np.arange(len(ids)), index=ids)
+            held = [position[g["poi_id"]].to_numpy() for _, g in split_rows.groupby("fold")]
+            terrain = one_hot(split_rows["terrain"])
+            features = table.loc[ids].to_numpy()
+            inputs = {"statistics": features,
+                      "statistics + terrain": np.column_stack([features, terrain]),
+                      "terrain only": terrain}
+            for metric in labels.columns:
+                y = labels.loc[ids, metric].to_numpy()
+                for name, x in inputs.items():
+                    rows.append({"view": view, "split": split, "metric": metric, "probe": name,
+                                 "ratio_to_constant": ratio_to_constant(x, y, held)})
+    return pd.DataFrame(rows)
+
+
+def probe_fold_draws_by_view(stats: Mapping[str, pd.DataFrame], pois: pd.DataFrame,
+                             labels: pd.DataFrame,
+                             draws: Sequence[Sequence[Sequence[str]]]) -> pd.DataFrame:
+    """:func:`probe_over_fold_draws` for each view's :func:`poi_statistics` on the paired
+    ``pois`` (``poi_id``, ``terrain``): the ridge probe on the statistics, the terrain recognised
+    from them, and the true terrain; column ``view`` added."""
+    paired = pois["poi_id"].tolist()
+    true_terrain = one_hot(pois["terrain"])
+    return pd.concat([
+        probe_over_fold_draws({"statistics": stats[view].loc[paired].to_numpy(),
+                               "terrain (true)": true_terrain},
+                              labels.loc[paired], draws,
+                              recognise={"statistics": stats[view].loc[paired].to_numpy()},
+                              terrains=pois["terrain"].to_numpy()).assign(view=view)
+        for view in stats], ignore_index=True)

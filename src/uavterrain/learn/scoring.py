@@ -13,10 +13,13 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from uavterrain.core.contracts import METRICS, VIEWS
+from uavterrain.learn.errors import LearnError
+
 CELL = ["experiment", "split", "view", "metric"]
 
 
-class ScoringError(ValueError):
+class ScoringError(LearnError, ValueError):
     """Predictions are missing columns or cannot be paired."""
 
 
@@ -83,11 +86,11 @@ def error_decomposition(predictions: pd.DataFrame) -> pd.DataFrame:
         mse_constant = bias2_constant + var_label
 
     ``bias2`` is (mean prediction − mean label)², ``bias2_constant`` the same for the training
-    mean (one value per fold), ``covariance`` of prediction and label, ``correlation`` their correlation (NaN for a
-    constant prediction). ``excess = mse − mse_constant``: the network beats the mean exactly
-    when its covariance with the labels pays for its own variance and bias,
-    ``2 covariance > var_prediction + bias2 − bias2_constant``. Predictions that vary from POI to POI
-    without following the labels (``covariance`` ≈ 0) only add their variance.
+    mean (one value per fold), ``covariance`` of prediction and label, ``correlation`` their
+    correlation (NaN for a constant prediction). ``excess = mse − mse_constant``: the network beats
+    the mean exactly when its covariance with the labels pays for its own variance and bias,
+    ``2 covariance > var_prediction + bias2 − bias2_constant``. Predictions that vary from POI to
+    POI without following the labels (``covariance`` ≈ 0) only add their variance.
 
     >>> rows = pd.DataFrame({"experiment": "whole", "split": "random", "view": "uav",
     ...                      "metric": "m_z", "fold": 0, "label": [0.0, 1.0, 2.0, 3.0],
@@ -245,3 +248,41 @@ def block_bootstrap_improvement(errors: pd.DataFrame, blocks: pd.Series, n_boot:
 
 def rmse_from_sse(sse: np.ndarray, count: np.ndarray) -> float:
     return float(np.sqrt(np.sum(sse) / np.sum(count)))
+
+
+def bootstrap_whole_row(predictions: pd.DataFrame, blocks: pd.Series, splits: Sequence[str],
+                        n_boot: int, rng: np.random.Generator,
+                        level: float = 0.95) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Both block-bootstrap tables of the Whole row, drawn from one ``rng`` in a fixed order.
+
+    Returns ``(improvement, skill)``: per split and metric, UAV against UGV
+    (:func:`paired_errors`); then per split, view and metric, the network against the training
+    mean (:func:`constant_errors`), its ``improvement`` renamed ``skill``.
+    """
+    improvement = pd.DataFrame([
+        {"split": split, "metric": metric, **block_bootstrap_improvement(
+            paired_errors(predictions, "whole", split, metric), blocks, n_boot, rng, level)}
+        for split in splits for metric in METRICS])
+    skill = pd.DataFrame([
+        {"split": split, "view": view, "metric": metric, **block_bootstrap_improvement(
+            constant_errors(predictions, "whole", split, metric, view), blocks, n_boot, rng,
+            level, columns=("constant", "network"))}
+        for split in splits for view in VIEWS for metric in METRICS])
+    return improvement, skill.rename(columns={"improvement": "skill"})
+
+
+def whole_row_decomposition(predictions: pd.DataFrame) -> pd.DataFrame:
+    """Fold means of :func:`error_decomposition` for the Whole row's networks and, once (it is
+    the same for both views), its terrain-mean predictor; ``bias2_excess`` and ``two_cov`` added.
+    Index: split, metric, predictor (``ResNet18`` | ``terrain mean``), view (``either`` for the
+    terrain mean)."""
+    whole = predictions[predictions["experiment"] == "whole"]
+    by_terrain = whole[whole["view"] == "uav"]
+    table = pd.concat([
+        error_decomposition(whole).assign(predictor="ResNet18"),
+        error_decomposition(by_terrain.assign(prediction=by_terrain["terrain_mean"]))
+        .assign(predictor="terrain mean", view="either")], ignore_index=True)
+    table["bias2_excess"] = table["bias2"] - table["bias2_constant"]
+    table["two_cov"] = 2.0 * table["covariance"]
+    parts = ["excess", "bias2_excess", "var_prediction", "two_cov", "correlation"]
+    return table.groupby(["split", "metric", "predictor", "view"])[parts].mean()

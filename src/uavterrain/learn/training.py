@@ -30,6 +30,7 @@ from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
 from uavterrain.learn.dataset import LabelScaler
+from uavterrain.learn.errors import LearnError
 from uavterrain.learn.model import TerrainPredictor
 
 CHECKPOINT_FORMAT = 1
@@ -37,7 +38,7 @@ PRECISIONS = ("fp32", "bf16")
 SCHEDULES = ("constant", "onecycle")
 
 
-class TrainingError(ValueError):
+class TrainingError(LearnError, ValueError):
     """Training cannot run or a checkpoint cannot be written or read."""
 
 
@@ -239,7 +240,8 @@ def fit_logit_calibration(logits: np.ndarray, targets: np.ndarray,
 
 
 def _check_plain(value: Any, where: str) -> None:
-    """Checkpoints hold only tensors and plain Python values, so ``weights_only=True`` loads them."""
+    """Checkpoints hold only tensors and plain Python values, so ``weights_only=True`` loads
+    them."""
     # exact types: numpy scalars subclass float but would not unpickle under weights_only
     if value is None or type(value) in (bool, int, float, str) or isinstance(value, torch.Tensor):
         return

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-METRICS = ("m_z", "m_omega", "m_p")
+from uavterrain.core.contracts import METRICS
+
 TABLE1_ROWS = ("quarry", "trails", "mossy", "gravel", "vegetation", "whole")
 
 #: row -> (M_z UGV, M_z UAV, M_ω UGV, M_ω UAV, M_p UGV, M_p UAV), as printed

@@ -9,10 +9,13 @@ cell is underlined on the terrain rows and bold on the Whole row, as in the pape
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
-METRICS = ("m_z", "m_omega", "m_p")
+from uavterrain.core.contracts import METRICS
+from uavterrain.report.errors import ReportError
+
 METRIC_TEX = {"m_z": r"Vibration ($M_z$)", "m_omega": r"Angular vel.\ ($M_\omega$)",
               "m_p": r"Power ($M_p$)"}
 METRIC_MD = {"m_z": "M_z", "m_omega": "M_ω", "m_p": "M_p"}
@@ -20,7 +23,7 @@ METRIC_MD = {"m_z": "M_z", "m_omega": "M_ω", "m_p": "M_p"}
 PAPER_ROW_ORDER = ("quarry", "trails", "mossy", "gravel", "vegetation")
 
 
-class TableError(ValueError):
+class TableError(ReportError, ValueError):
     """The summary cannot be laid out as Table I."""
 
 
@@ -167,3 +170,45 @@ def write_table1(cells: pd.DataFrame, caption: str, out_dir: Path) -> list[Path]
     csv = out_dir / "table1.csv"
     cells.to_csv(csv, index=False, float_format="%.6f")
     return [csv, *written]
+
+
+def _epochs(n: int) -> str:
+    return f"{n} epoch{'s' * (n != 1)}"
+
+
+def table1_caption(config: Any, size_px: int, pois: int, precision: str,
+                   source: str = "the simulated campaign") -> str:
+    """Table I's caption: what was run, and every way the profile departs from the paper's
+    protocol (``config``: :class:`uavterrain.learn.crossval.CrossValConfig`)."""
+    settings = []
+    if "random" not in config.splits:
+        settings.append("the spatial split only (the paper's random split runs in the paper and "
+                        "volume profiles)")
+    if config.spatial_rows == "whole" and "spatial" in config.splits:
+        settings.append("the spatial split on the Whole row only")
+    if config.networks == "joint":
+        settings.append("one network with the three metrics as outputs per view")
+    if config.head_init == "mean":
+        settings.append("networks trained from scratch start as the constant predictor (output "
+                        "layer: zero weights, bias at the training mean)")
+    tuned = (f", then fine-tuned for {_epochs(config.subset_epochs)} at lr "
+             f"{config.terrain_lr:g}" if config.subset_epochs else "")
+    if config.subset_init == "recalibrate":
+        settings.append("terrain rows: their fold's Whole network (never trained on their "
+                        "held-out POIs) with each output recalibrated to the row's label units "
+                        "(logit scale and shift, least squares on the row's training POIs)"
+                        + tuned)
+    elif config.subset_init == "whole":
+        settings.append(f"terrain rows fine-tuned for {_epochs(config.subset_epochs)} at lr "
+                        f"{config.terrain_lr:g} from their fold's Whole model (never trained on "
+                        "their held-out POIs)")
+    elif config.subset_epochs != config.epochs or config.terrain_lr != config.lr:
+        settings.append(f"terrain rows trained for {_epochs(config.subset_epochs)} at lr "
+                        f"{config.terrain_lr:g}")
+    return (f"Prediction RMSE (normalised labels) from ground (UGV, within "
+            f"{config.ugv_max_distance_m:g} m) and aerial (UAV) patches, {config.folds}-fold "
+            f"cross-validation on {pois} paired POIs of {source}; mean ± std over folds; const.: "
+            f"training-mean predictor. Settings: {size_px} px patches, "
+            f"{_epochs(config.epochs)} (Whole), batch {config.batch_size}, lr {config.lr:g} "
+            f"({config.schedule}), {precision}"
+            + (f"; {'; '.join(settings)}" if settings else "") + ".")

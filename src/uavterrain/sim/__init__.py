@@ -9,3 +9,13 @@ of the campus demo do.
 __all__ = ["world", "render", "vehicle", "record"]
 
 __all__ = ["world", "render", "vehicle", "record"]
+
+__all__ = ["world", "render", "vehicle", "record"]
+
+__all__ = ["world", "render", "vehicle", "record"]
+
+__all__ = ["world", "render", "vehicle", "record"]
+
+__all__ = ["world", "render", "vehicle", "record"]
+
+__all__ = ["world", "render", "vehicle", "record"]

@@ -7,7 +7,11 @@ after minutes of rendering.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
+
+from uavterrain.core.params import read_number, read_value
+from uavterrain.sim.errors import SimError
 
 FOREST_SITES = ("quarry", "trails", "mossy", "gravel", "vegetation")
 #: terrain label of each forest site's session (the rows of Table I)
@@ -16,28 +20,13 @@ TERRAIN_OF_SITE = {site: site for site in FOREST_SITES}
 MAX_WORLD_CELLS = 200_000_000
 
 
-class SimConfigError(ValueError):
+class SimConfigError(SimError, ValueError):
     """A ``sim`` parameter is missing, of the wrong type, or physically impossible."""
 
 
-def _get(section: dict[str, Any], key: str, path: str) -> Any:
-    if not isinstance(section, dict) or key not in section:
-        raise SimConfigError(f"params sim: missing key {path}.{key}")
-    return section[key]
-
-
-def _number(section: dict[str, Any], key: str, path: str, *, low: float | None = None,
-            high: float | None = None, strict_low: bool = True) -> float:
-    value = _get(section, key, path)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SimConfigError(f"params {path}.{key} must be a number, got {value!r}")
-    value = float(value)
-    if low is not None and (value <= low if strict_low else value < low):
-        op = ">" if strict_low else ">="
-        raise SimConfigError(f"params {path}.{key} must be {op} {low}, got {value}")
-    if high is not None and value > high:
-        raise SimConfigError(f"params {path}.{key} must be <= {high}, got {value}")
-    return value
+# the one params reader of the package, raising this section's error
+_get = partial(read_value, error=SimConfigError)
+_number = partial(read_number, low=None, error=SimConfigError)
 
 
 @dataclass(frozen=True)
@@ -46,7 +35,7 @@ class WorldConfig:
     resolution_m: float    # raster cell
 
     @classmethod
-    def from_params(cls, p: dict[str, Any], path: str = "sim.world") -> "WorldConfig":
+    def from_params(cls, p: dict[str, Any], path: str = "sim.world") -> WorldConfig:
         size = _number(p, "size_m", path, low=4.0, high=2000.0, strict_low=False)
         res = _number(p, "resolution_m", path, low=0.0, high=0.05)
         cells = (size / res) ** 2
@@ -70,7 +59,7 @@ class DriveConfig:
     margin_m: float               # runs stay this far inside the site's edge
 
     @classmethod
-    def from_params(cls, p: dict[str, Any], path: str = "sim.drive") -> "DriveConfig":
+    def from_params(cls, p: dict[str, Any], path: str = "sim.drive") -> DriveConfig:
         return cls(
             speed_mps=_number(p, "speed_mps", path, low=0.0, high=5.0),
             straight_s=_number(p, "straight_s", path, low=0.0, high=36000.0),
@@ -90,7 +79,7 @@ class GeodeticOrigin:
     altitude_m: float
 
     @classmethod
-    def from_params(cls, p: dict[str, Any], path: str = "sim.site_origin") -> "GeodeticOrigin":
+    def from_params(cls, p: dict[str, Any], path: str = "sim.site_origin") -> GeodeticOrigin:
         return cls(_number(p, "latitude_deg", path, low=-90.0, high=90.0, strict_low=False),
                    _number(p, "longitude_deg", path, low=-180.0, high=180.0, strict_low=False),
                    _number(p, "altitude_m", path, low=-500.0, high=9000.0, strict_low=False))
@@ -105,10 +94,11 @@ class CameraRates:
     drone_clock_offset_max_s: float  # |t_robot - t_drone| is drawn up to this
 
     @classmethod
-    def from_params(cls, ground: dict[str, Any], drone: dict[str, Any]) -> "CameraRates":
+    def from_params(cls, ground: dict[str, Any], drone: dict[str, Any]) -> CameraRates:
         quality = _get(ground, "jpeg_quality", "sim.ground_camera")
         if isinstance(quality, bool) or not isinstance(quality, int) or not 10 <= quality <= 100:
-            raise SimConfigError(f"params sim.ground_camera.jpeg_quality must be an integer in 10..100, got {quality!r}")
+            raise SimConfigError(f"params sim.ground_camera.jpeg_quality must be an integer in "
+                                 f"10..100, got {quality!r}")
         return cls(
             ground_rate_hz=_number(ground, "rate_hz", "sim.ground_camera", low=0.0, high=60.0),
             jpeg_quality=quality,
@@ -122,7 +112,7 @@ class CameraRates:
 @dataclass(frozen=True)
 class SimConfig:
     seed: int
-    scale: int                    # image resolutions divided by this (SIM.md "Scale")
+    scale: int                    # image resolutions divided by this (docs/simulator.md "Scale")
     sites: tuple[str, ...]        # forest sites to record, one session each
     world: WorldConfig
     drive: DriveConfig
@@ -135,7 +125,7 @@ class SimConfig:
     cameras: CameraRates
 
     @classmethod
-    def from_params(cls, p: dict[str, Any]) -> "SimConfig":
+    def from_params(cls, p: dict[str, Any]) -> SimConfig:
         if not isinstance(p, dict):
             raise SimConfigError(f"params sim must be a mapping, got {type(p).__name__}")
         seed = _get(p, "seed", "sim")
@@ -149,14 +139,16 @@ class SimConfig:
             raise SimConfigError(f"params sim.sites must be a non-empty list, got {sites!r}")
         unknown = [s for s in sites if s not in FOREST_SITES]
         if unknown:
-            raise SimConfigError(f"params sim.sites: unknown site(s) {unknown}; known: {list(FOREST_SITES)}")
+            raise SimConfigError(f"params sim.sites: unknown site(s) {unknown}; "
+                                 f"known: {list(FOREST_SITES)}")
         if len(set(sites)) != len(sites):
             raise SimConfigError(f"params sim.sites lists a site twice: {sites}")
         campus = _get(p, "campus", "sim")
         campus_size = _get(campus, "size_m", "sim.campus")
         if (not isinstance(campus_size, list) or len(campus_size) != 2
                 or not all(isinstance(v, (int, float)) and v >= 10 for v in campus_size)):
-            raise SimConfigError(f"params sim.campus.size_m must be [east_m, north_m] >= 10, got {campus_size!r}")
+            raise SimConfigError(f"params sim.campus.size_m must be [east_m, north_m] >= 10, "
+                                 f"got {campus_size!r}")
         campus_res = _number(campus, "resolution_m", "sim.campus", low=0.0, high=0.1)
         if campus_size[0] * campus_size[1] / campus_res**2 > MAX_WORLD_CELLS:
             raise SimConfigError("params sim.campus: size_m / resolution_m gives too many cells")
@@ -171,5 +163,6 @@ class SimConfig:
             campus_resolution_m=campus_res,
             campus_survey_altitude_m=_number(campus, "survey_altitude_m", "sim.campus", low=5.0,
                                              high=120.0),
-            cameras=CameraRates.from_params(_get(p, "ground_camera", "sim"), _get(p, "drone", "sim")),
+            cameras=CameraRates.from_params(_get(p, "ground_camera", "sim"),
+                                            _get(p, "drone", "sim")),
         )

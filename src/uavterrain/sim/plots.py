@@ -170,7 +170,8 @@ def plot_two_views(raw_dir, records: list[SessionRecord]) -> Figure:
             ax.set_xticks([])
             ax.set_yticks([])
             ax.grid(False)
-        axes[row, 1].set_title(f"Δt = {1000 * (stamp - flight.t[k]):+.0f} ms", fontsize=6, loc="right")
+        axes[row, 1].set_title(f"Δt = {1000 * (stamp - flight.t[k]):+.0f} ms", fontsize=6,
+                               loc="right")
     axes[0, 0].set_title("drone (nadir, ~10 m)")
     axes[0, 1].set_title("ground camera (0.8 m)")
     return fig

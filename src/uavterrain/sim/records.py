@@ -1,8 +1,9 @@
 """What the simulated sensors measured, as plain arrays, before they become ROS messages.
 
-The vehicle model (``uavterrain.sim.vehicle.warthog`` / ``proprioception``) produces these; the recorder
-(``uavterrain.sim.record.bag``) turns them into messages. All times are float64 seconds in the robot
-clock (what the header stamps will carry); all frames follow REP 103/105 (see DESIGN.md).
+The vehicle model (``uavterrain.sim.vehicle.warthog`` / ``proprioception``) produces these; the
+recorder (``uavterrain.sim.record.bag``) turns them into messages. All times are float64 seconds in
+the robot clock (what the header stamps will carry); all frames follow REP 103/105 (see
+docs/design.md).
 """
 
 from __future__ import annotations
@@ -11,8 +12,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from uavterrain.sim.errors import SimError
 
-class RecordError(ValueError):
+
+class RecordError(SimError, ValueError):
     """Arrays of one series disagree in length, or stamps are not increasing."""
 
 
@@ -25,7 +28,8 @@ class _Series:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, np.ndarray) and len(value) != n:
-                raise RecordError(f"{type(self).__name__}.{f.name} has {len(value)} rows, t has {n}")
+                raise RecordError(f"{type(self).__name__}.{f.name} has {len(value)} rows, "
+                                  f"t has {n}")
         if n > 1 and not np.all(np.diff(self.t) > 0):
             raise RecordError(f"{type(self).__name__}.t is not strictly increasing")
 

@@ -5,39 +5,40 @@ when the recordings are not the simulator's.
 
 from uavterrain.simcheck.checks import (
     NOT_APPLICABLE,
-    SimCheckError,
     Check,
-    recordings_are_simulated,
-    check_calibration,
-    check_attitude,
-    check_sync,
-    run_checks,
-    findings,
     appearance_rows,
+    check_attitude,
+    check_calibration,
+    check_sync,
+    findings,
     learned_against_oracle,
-    write_results,
     raise_on_failure,
+    recordings_are_simulated,
+    run_checks,
+    write_results,
+)
+from uavterrain.simcheck.errors import (
+    SimCheckError,
 )
 from uavterrain.simcheck.oracle import (
-    METRICS,
     OBJECT_KINDS,
-    WHEEL_CONTACT_M,
     RIDGE_ALPHAS,
+    WHEEL_CONTACT_M,
     OracleError,
-    extract_patch_features,
-    read_patch_features,
     RidgeModel,
-    fit_ridge,
     assign_block_folds,
-    cross_validated_rmse,
     compute_oracle_floor,
+    cross_validated_rmse,
+    extract_patch_features,
+    fit_ridge,
+    read_patch_features,
 )
 from uavterrain.simcheck.patch_geometry import (
     DISTANCE_BINS_M,
     STEP_M,
     cast_to_ground,
-    recorded_scale,
     patch_geometry_report,
+    recorded_scale,
     session_patch_errors,
 )
 from uavterrain.simcheck.relief import (
@@ -51,7 +52,6 @@ from uavterrain.simcheck.relief import (
 __all__ = [
     "Check",
     "DISTANCE_BINS_M",
-    "METRICS",
     "NOT_APPLICABLE",
     "OBJECT_KINDS",
     "OracleError",

@@ -19,12 +19,11 @@ import pandas as pd
 import yaml
 
 from uavterrain.sim.record.truth import list_truth_sessions, read_motion, read_truth
+from uavterrain.simcheck.errors import SimCheckError
 
 NOT_APPLICABLE = "not applicable"
 
 
-class SimCheckError(RuntimeError):
-    """A tolerance was breached, or an output that the checks need is missing."""
 
 
 @dataclass(frozen=True)
@@ -78,7 +77,8 @@ def _angles_deg(T: np.ndarray) -> tuple[float, float, float]:
 def check_calibration(root: Path, tol: dict[str, float]) -> list[Check]:
     """Camera height, pitch and roll of ``data/calibration.yaml`` against the true mount."""
     estimate = np.asarray(_read_yaml(root / "data" / "calibration.yaml")["T_base_cam"])
-    truth = np.asarray(_read_yaml(root / "data" / "sim_truth" / "calibration" / "capture_truth.yaml")["T_base_cam"])
+    truth = np.asarray(_read_yaml(root / "data" / "sim_truth" / "calibration"
+                                  / "capture_truth.yaml")["T_base_cam"])
     est_rpy, true_rpy = _angles_deg(estimate), _angles_deg(truth)
     checks = [Check("calibration", "camera height", "campaign",
                     float(abs(estimate[2, 3] - truth[2, 3])), tol["camera_height_m"], "m",
@@ -104,7 +104,8 @@ def check_attitude(root: Path, tol: dict[str, float]) -> list[Check]:
         for column, name in (("roll_rad", "roll"), ("pitch_rad", "pitch")):
             true = np.interp(t[inside], motion.t, getattr(motion, column))
             rms = float(np.degrees(np.sqrt(np.mean((est[column].to_numpy()[inside] - true) ** 2))))
-            checks.append(Check("attitude", f"{name} RMS", session, rms, tol["attitude_rms_deg"], "deg"))
+            checks.append(Check("attitude", f"{name} RMS", session, rms, tol["attitude_rms_deg"],
+                                "deg"))
     return checks
 
 
@@ -124,8 +125,8 @@ def check_sync(root: Path, tol: dict[str, float]) -> list[Check]:
         if entry.get("status") == "failed" or offset is None:
             failure = str(entry.get("reason", "no offset"))
         error = abs(float(offset) - true) if offset is not None else math.inf
-        checks.append(Check("sync", "drone clock offset", session, error, tol["clock_offset_s"], "s",
-                            None if offset is None else float(offset), true, failure))
+        checks.append(Check("sync", "drone clock offset", session, error, tol["clock_offset_s"],
+                            "s", None if offset is None else float(offset), true, failure))
     return checks
 
 
@@ -143,15 +144,16 @@ def run_checks(root: Path, tolerances: dict[str, float]) -> dict[str, Any]:
             "checks": [{**asdict(c), "passed": c.passed} for c in checks],
             "reported_failures": [f"{c.area}: {c.name} of {c.subject}: {c.reported_failure}"
                                   for c in checks if c.reported_failure is not None],
-            "failed": [f"{c.area}: {c.name} of {c.subject}: {c.error:.4g} {c.unit} > {c.tolerance} {c.unit}"
+            "failed": [f"{c.area}: {c.name} of {c.subject}: {c.error:.4g} {c.unit} "
+                       f"> {c.tolerance} {c.unit}"
                        for c in failed]}
 
 
 def findings(root: Path) -> dict[str, Any]:
     """Numbers reported against truth without a tolerance: patch geometry and the oracle floor."""
-    from uavterrain.simcheck.relief import relief_visibility
-    from uavterrain.simcheck.patch_geometry import patch_geometry_report
     from uavterrain.simcheck.oracle import compute_oracle_floor, read_patch_features
+    from uavterrain.simcheck.patch_geometry import patch_geometry_report
+    from uavterrain.simcheck.relief import relief_visibility
 
     out: dict[str, Any] = {}
     contrast = appearance_rows(root / "data" / "sim_truth")

@@ -31,14 +31,15 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 
-from uavterrain.sim.world.materials import MATERIALS
+from uavterrain.core.contracts import METRICS
 from uavterrain.sim.record.truth import read_world
+from uavterrain.sim.world.materials import MATERIALS
 from uavterrain.sim.world.world import World
+from uavterrain.simcheck.errors import SimCheckError
 
 __all__ = ["OracleError", "RidgeModel", "assign_block_folds", "compute_oracle_floor",
            "extract_patch_features", "fit_ridge", "read_patch_features"]
 
-METRICS = ("m_z", "m_omega", "m_p")
 OBJECT_KINDS = ("rock", "stone", "root", "log", "hole", "rut")
 #: length (m) over which a wheel averages the ground (tyre contact + rigid-wheel bridging)
 WHEEL_CONTACT_M = 0.30
@@ -46,7 +47,7 @@ WHEEL_CONTACT_M = 0.30
 RIDGE_ALPHAS = (1e-3, 1e-2, 1e-1, 1.0, 10.0)
 
 
-class OracleError(ValueError):
+class OracleError(SimCheckError, ValueError):
     """Inputs of the oracle are missing, misaligned or too few to cross-validate."""
 
 

@@ -4,7 +4,7 @@ For every view in ``data/patches/index.parquet`` the image point the pipeline cu
 around (``u_px, v_px``) is cast from the TRUE camera pose into the true height field; the distance
 between that ground point and the POI it was meant to show is the patch-centre error. The
 flat-ground assumption of the paper makes the ground camera's errors grow with distance on real
-relief: these are findings to report as distributions, not tolerances (issue 5).
+relief: these are findings to report as distributions, not tolerances.
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from uavterrain.sim.render.camera import mavic_3e, nadir_pose, zed_x_left
 from uavterrain.sim.record.capture import pose_at
 from uavterrain.sim.record.truth import read_motion, read_truth, read_world
+from uavterrain.sim.render.camera import mavic_3e, nadir_pose, zed_x_left
 from uavterrain.sim.world.world import World
 
 DISTANCE_BINS_M = ((0.0, 3.0), (3.0, 5.0), (5.0, 10.0))
@@ -98,7 +98,8 @@ def session_patch_errors(truth_dir, session: str, index: pd.DataFrame, pois: pd.
     uav = index[(index.session == session) & (index.view == "uav")]
     if len(uav):
         flight = pd.read_parquet(truth_dir / session / "flight.parquet").iloc[uav.frame.to_numpy()]
-        T = np.stack([nadir_pose((r.x_m, r.y_m, r.z_m), r.yaw_rad, (r.tilt_roll_rad, r.tilt_pitch_rad))
+        T = np.stack([nadir_pose((r.x_m, r.y_m, r.z_m), r.yaw_rad,
+                                 (r.tilt_roll_rad, r.tilt_pitch_rad))
                       for r in flight.itertuples()])
         K = mavic_3e(scale).K
         o, d = _rays(K, T, uav.u_px.to_numpy(), uav.v_px.to_numpy())
@@ -110,6 +111,7 @@ def session_patch_errors(truth_dir, session: str, index: pd.DataFrame, pois: pd.
             # the paper's method shifts each patch centre by paper_shift_m from the corrected one
             "paper_shift_cm_median": round(float(np.nanmedian(uav.paper_shift_m)) * 100, 2),
             "gsd_error_pct_median": round(float(np.median(uav.gsd_m / gsd_true - 1)) * 100, 3),
-            "gsd_paper_error_pct_median": round(float(np.median(uav.gsd_paper_m / gsd_true - 1)) * 100, 3),
+            "gsd_paper_error_pct_median": round(float(np.median(uav.gsd_paper_m / gsd_true - 1))
+                                                * 100, 3),
         }
     return result

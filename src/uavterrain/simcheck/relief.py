@@ -1,9 +1,9 @@
 """Does a rendered patch show the relief the wheels feel? (sim side: reads ``data/sim_truth``)
 
 For every POI the camera-visible relief under its patch (``log_envelope_curv`` of
-:func:`~uavterrain.simcheck.oracle.extract_patch_features` with ``visible_only``: the curvature of the
-rendered surface along the wheel tracks, smoothed over a wheel's contact, the feature that tracks
-M_z best) is regressed on the plain statistics of the patches the pipeline cut
+:func:`~uavterrain.simcheck.oracle.extract_patch_features` with ``visible_only``: the curvature of
+the rendered surface along the wheel tracks, smoothed over a wheel's contact, the feature that
+tracks M_z best) is regressed on the plain statistics of the patches the pipeline cut
 (:func:`uavterrain.learn.probe.patch_statistics`, averaged over up to three of the POI's views), per
 view, per UGV distance bin and per terrain, with the oracle's blocked folds and nested ridge. The
 cross-validated share of its variance the images explain says whether the renderer lets the

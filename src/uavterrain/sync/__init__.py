@@ -30,84 +30,86 @@ Here it is automatic and sub-frame, even at 0.5–1 fps:
    A session that fails a check (too few frames, ambiguous minimum, large standard error,
    channels that disagree) is reported as failed with its reason, never as a silent number.
 
-Time convention (DESIGN.md): ``t_robot = t_drone + offset_s``. Output: ``data/sync.yaml``.
+Time convention (docs/design.md): ``t_robot = t_drone + offset_s``. Output: ``data/sync.yaml``.
 This module knows nothing of the simulator: it reads ``data/raw`` and ``data/interim`` only.
 """
 
 from uavterrain.sync.attitude import (
     ATTITUDE_COLUMNS,
+    GAP_FACTOR,
     IMU_COLUMNS,
     ODOM_COLUMNS,
-    GAP_FACTOR,
-    AttitudeError,
     AttitudeConfig,
-    quaternion_from_gravity,
-    roll_pitch_from_gravity,
-    roll_pitch_from_quaternions,
-    estimate_attitude,
-    rotation_ground_robot,
-    kinematic_acceleration,
+    AttitudeError,
     attitude_of_tables,
     attitude_path,
+    estimate_attitude,
     interim_sessions,
-    write_attitudes,
+    kinematic_acceleration,
+    quaternion_from_gravity,
     read_attitude,
+    roll_pitch_from_gravity,
+    roll_pitch_from_quaternions,
+    rotation_ground_robot,
+    write_attitudes,
 )
 from uavterrain.sync.clock import (
     BASIN_S,
+    CHANNELS,
+    COARSE_MAX_FRAMES,
+    MAX_RECENTRE,
     MIN_PIECE_FRAMES,
     OUTLIER_FACTOR,
-    MAX_RECENTRE,
     PRIOR_SIGMA,
     SIGMA_FLOOR,
-    COARSE_MAX_FRAMES,
-    yaw_from_gyro,
-    RobotMotion,
     ChannelFit,
-    track_pieces,
-    fit_track,
-    fit_heading,
-    CHANNELS,
-    moving_frames,
     OffsetEstimate,
+    RobotMotion,
+    check_estimate,
     estimate_offset,
     fine_cost,
-    check_estimate,
+    fit_heading,
+    fit_track,
+    moving_frames,
+    track_pieces,
+    yaw_from_gyro,
 )
 from uavterrain.sync.config import (
+    METHOD,
+    SYNC_FILE,
     VIDEO_FILE,
     VIDEO_META,
-    SYNC_FILE,
-    METHOD,
-    SyncError,
     SyncConfig,
 )
+from uavterrain.sync.errors import (
+    SyncError,
+)
 from uavterrain.sync.marker import (
-    make_marker_detector,
     detect_marker,
     detect_marker_near,
-    marker_perimeter_px,
+    make_marker_detector,
     marker_angle_rad,
+    marker_perimeter_px,
 )
 from uavterrain.sync.registration import (
     NOMINAL_ALTITUDE_M,
     GroundRegistration,
     MarkerTrack,
-    track_marker,
     fit_similarity,
+    track_marker,
 )
 from uavterrain.sync.sessions import (
     SessionSync,
+    read_clock_offset,
     read_robot_motion,
     sync_session,
-    write_sync_yaml,
     sync_sessions,
-    read_clock_offset,
+    write_sync_yaml,
 )
 from uavterrain.sync.video import (
     DroneVideo,
-    read_drone_video,
     iter_gray_frames,
+    read_drone_video,
 )
 
 __all__ = [

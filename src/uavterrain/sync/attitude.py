@@ -19,7 +19,7 @@ say it did any of this; on the simulated drives it cuts the pitch error about th
 slip makes this approximate, which is why the filter still weighs it by β.
 
 Output: ``data/attitude/<session>.parquet`` with columns ``t`` (s, robot clock, the IMU stamps),
-``roll_rad``, ``pitch_rad``. DESIGN.md names ``data/interim/<session>/attitude.parquet``, but
+``roll_rad``, ``pitch_rad``. docs/design.md names ``data/interim/<session>/attitude.parquet``, but
 ``data/interim`` is the ingest stage's DVC output and DVC forbids overlapping outputs, so the sync
 stage owns ``data/attitude/`` instead.
 
@@ -40,6 +40,9 @@ from scipy import ndimage, signal
 
 from uavterrain.core import paths
 from uavterrain.core.geometry import rotation_from_rpy
+from uavterrain.core.params import ParamsError, read_number, require_keys
+from uavterrain.core.robot import RobotConfig
+from uavterrain.sync.errors import SyncError
 
 ATTITUDE_COLUMNS = ("t", "roll_rad", "pitch_rad")
 IMU_COLUMNS = ("t", "ax", "ay", "az", "wx", "wy", "wz")
@@ -49,7 +52,7 @@ ODOM_COLUMNS = ("t", "v")
 GAP_FACTOR = 5.0
 
 
-class AttitudeError(ValueError):
+class AttitudeError(SyncError, ValueError):
     """The IMU table cannot give an attitude (missing columns, too short, bad parameters)."""
 
 
@@ -65,31 +68,25 @@ class AttitudeConfig:
     imu_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # IMU in base_link (URDF)
 
     @classmethod
-    def from_params(cls, section: Mapping[str, Any]) -> AttitudeConfig:
-        keys = ("madgwick_gain", "init_window_s", "accel_lowpass_hz", "compensate_acceleration",
-                "odom_smoothing_s", "imu_position_m")
-        if not isinstance(section, Mapping) or set(section) != set(keys):
-            raise AttitudeError(f"params sync.attitude must hold exactly {list(keys)}, "
-                                f"got {section!r}")
+    def from_params(cls, section: Mapping[str, Any], robot: Mapping[str, Any]) -> AttitudeConfig:
+        """``section``: params ``sync.attitude``; ``robot``: params ``robot`` (the IMU's place)."""
+        where = "sync.attitude"
+        require_keys(section, ("madgwick_gain", "init_window_s", "accel_lowpass_hz",
+                               "compensate_acceleration", "odom_smoothing_s"), where, AttitudeError)
         if not isinstance(section["compensate_acceleration"], bool):
-            raise AttitudeError("params sync.attitude.compensate_acceleration must be true or "
-                                f"false, got {section['compensate_acceleration']!r}")
-        position = section["imu_position_m"]
-        if (not isinstance(position, (list, tuple)) or len(position) != 3
-                or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                           for v in position)):
-            raise AttitudeError("params sync.attitude.imu_position_m must be [x, y, z] metres, "
-                                f"got {position!r}")
-        values: dict[str, Any] = {"compensate_acceleration": section["compensate_acceleration"],
-                                  "imu_position_m": tuple(float(v) for v in position)}
-        for key in ("madgwick_gain", "init_window_s", "accel_lowpass_hz", "odom_smoothing_s"):
-            value = section[key]
-            if (isinstance(value, bool) or not isinstance(value, (int, float))
-                    or not (value >= 0 if key == "accel_lowpass_hz" else value > 0)):
-                raise AttitudeError(f"params sync.attitude.{key} must be a number > 0, "
-                                    f"got {value!r}")
-            values[key] = float(value)
-        return cls(**values)
+            raise AttitudeError(f"params {where}.compensate_acceleration must be true or false, "
+                                f"got {section['compensate_acceleration']!r}")
+        try:
+            imu_position_m = RobotConfig.from_params(robot).imu_position_m
+        except ParamsError as err:
+            raise AttitudeError(str(err)) from err
+        return cls(read_number(section, "madgwick_gain", where, error=AttitudeError),
+                   read_number(section, "init_window_s", where, error=AttitudeError),
+                   read_number(section, "accel_lowpass_hz", where, strict_low=False,
+                               error=AttitudeError),
+                   section["compensate_acceleration"],
+                   read_number(section, "odom_smoothing_s", where, error=AttitudeError),
+                   imu_position_m)
 
 
 def quaternion_from_gravity(acc_mps2: np.ndarray) -> np.ndarray:
@@ -245,13 +242,15 @@ def interim_sessions(interim_dir: Path | None = None) -> list[str]:
                   if p.is_dir() and not p.name.startswith(".") and (p / "imu.parquet").is_file())
 
 
-def write_attitudes(section: Mapping[str, Any], *, interim_dir: Path | None = None,
+def write_attitudes(section: Mapping[str, Any], robot: Mapping[str, Any], *,
+                    interim_dir: Path | None = None,
                     attitude_dir: Path | None = None) -> dict[str, Path]:
     """The attitude of every ingested session into ``data/attitude/<session>.parquet``.
 
-    ``section`` is params ``sync.attitude``. Returns session -> written file.
+    ``section`` is params ``sync.attitude``, ``robot`` params ``robot``. Returns session ->
+    written file.
     """
-    config = AttitudeConfig.from_params(section)
+    config = AttitudeConfig.from_params(section, robot)
     interim = Path(interim_dir) if interim_dir is not None else paths.data_dir() / "interim"
     sessions = interim_sessions(interim)
     if not sessions:

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
-from uavterrain.sync.config import SyncConfig, SyncError
+from uavterrain.sync.config import SyncConfig
+from uavterrain.sync.errors import SyncError
 from uavterrain.sync.registration import MarkerTrack, fit_similarity
 
 #: offsets closer than this to the best one belong to its basin, not to a rival minimum
@@ -214,8 +215,8 @@ class _Objective:
         for _ in range(MAX_RECENTRE):
             # over the step from ``centre``: Brent's tolerance is relative to |x|, and clock
             # offsets can be ~1e9 s
-            step = optimize.minimize_scalar(lambda d: self(centre + d), method="bounded",
-                                            bounds=(-half_width, half_width),
+            step = optimize.minimize_scalar(lambda d, c: self(c + d), args=(centre,),
+                                            method="bounded", bounds=(-half_width, half_width),
                                             options={"xatol": 1e-5}).x
             centre += float(step)
             if abs(step) < 0.9 * half_width:

@@ -6,7 +6,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
+from uavterrain.core.params import ParamsError, read_number, read_value, require_keys
+from uavterrain.core.robot import RobotConfig
+from uavterrain.sync.errors import SyncError
 
 VIDEO_FILE, VIDEO_META = "drone/video.mp4", "drone/video.yaml"
 
@@ -19,13 +21,12 @@ METHOD = ("ArUco marker in ground-registered drone frames (ORB + MAGSAC homograp
           "and the gyro heading (constant per window)")
 
 
-class SyncError(RuntimeError):
-    """A drone video cannot be synchronised (missing files, bad parameters, a failed check)."""
 
 
 @dataclass(frozen=True)
 class SyncConfig:
-    """``params.yaml`` ``sync`` (its ``attitude`` part belongs to :mod:`uavterrain.sync.attitude`)."""
+    """``params.yaml`` ``sync`` (its ``attitude`` part belongs to
+    :mod:`uavterrain.sync.attitude`)."""
 
     marker_dictionary: str        # cv2.aruco predefined dictionary name
     marker_id: int
@@ -48,33 +49,27 @@ class SyncConfig:
     max_ambiguity: float          # best / second-best basin cost above this fails
 
     @classmethod
-    def from_params(cls, section: Mapping[str, Any]) -> SyncConfig:
-        groups = {"marker": ("dictionary", "id", "side_m", "height_m", "upsample"),
+    def from_params(cls, section: Mapping[str, Any], robot: Mapping[str, Any]) -> SyncConfig:
+        """``section``: params ``sync``; ``robot``: params ``robot`` (the marker's geometry)."""
+        integers = ("upsample", "max_features", "min_inliers", "min_frames")
+        groups = {"marker": ("upsample",),
                   "registration": ("mask_radius_m", "max_features", "min_inliers",
                                    "keyframe_overlap", "ransac_threshold_m"),
                   "offset": ("window_s", "coarse_step_s", "min_speed_mps", "min_motion_overlap",
                              "min_frames", "max_residual_m", "max_heading_residual_deg",
                              "max_stderr_s", "max_ambiguity")}
-        values: dict[str, Any] = {}
+        try:
+            marker = RobotConfig.from_params(robot).marker
+        except ParamsError as err:
+            raise SyncError(str(err)) from err
+        values: dict[str, Any] = {"marker_dictionary": marker.dictionary,
+                                  "marker_id": marker.id, "marker_side_m": marker.side_m,
+                                  "marker_height_m": marker.height_m}
         for group, keys in groups.items():
-            part = section.get(group) if isinstance(section, Mapping) else None
-            if not isinstance(part, Mapping) or set(part) != set(keys):
-                raise SyncError(f"params sync.{group} must hold exactly {list(keys)}, got {part!r}")
+            where = f"sync.{group}"
+            part = require_keys(read_value(section, group, "sync", SyncError), keys, where,
+                                SyncError)
             for key in keys:
-                name = f"marker_{key}" if group == "marker" and key != "upsample" else key
-                values[name] = part[key]
-        if not hasattr(cv2.aruco, str(values["marker_dictionary"])):
-            raise SyncError(f"params sync.marker.dictionary: no ArUco dictionary "
-                            f"{values['marker_dictionary']!r}")
-        for name, value in values.items():
-            if name == "marker_dictionary":
-                continue
-            integer = name in ("marker_id", "upsample", "max_features", "min_inliers",
-                               "min_frames")
-            kind = int if integer else (int, float)
-            if (isinstance(value, bool) or not isinstance(value, kind)
-                    or not (value >= 0 if name == "marker_id" else value > 0)):
-                what = "an integer" if integer else "a number"
-                raise SyncError(f"params sync: {name} must be {what} > 0, got {value!r}")
-            values[name] = int(value) if integer else float(value)
+                values[key] = read_number(part, key, where, integer=key in integers,
+                                          error=SyncError)
         return cls(**values)

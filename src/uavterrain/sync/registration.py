@@ -9,7 +9,8 @@ import cv2
 import numpy as np
 from tqdm.auto import tqdm
 
-from uavterrain.sync.config import SyncConfig, SyncError
+from uavterrain.sync.config import SyncConfig
+from uavterrain.sync.errors import SyncError
 from uavterrain.sync.marker import (
     detect_marker_near,
     make_marker_detector,
@@ -169,7 +170,8 @@ def track_marker(video: DroneVideo, config: SyncConfig, progress: bool = False) 
     centre, height = None, NOMINAL_ALTITUDE_M
     for gray in tqdm(iter_gray_frames(video.path), desc=video.path.parent.parent.name,
                      unit="frame", disable=not progress):
-        found = detect_marker_near(gray, detector, config, centre, 4 * f * config.marker_side_m / height)
+        found = detect_marker_near(gray, detector, config, centre,
+                                   4 * f * config.marker_side_m / height)
         if found is not None:
             centre = found.mean(axis=0)
             height = f * 4 * config.marker_side_m / marker_perimeter_px(found) \

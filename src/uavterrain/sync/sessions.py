@@ -22,7 +22,8 @@ from uavterrain.sync.clock import (
     estimate_offset,
     yaw_from_gyro,
 )
-from uavterrain.sync.config import METHOD, SYNC_FILE, SyncConfig, SyncError
+from uavterrain.sync.config import METHOD, SYNC_FILE, SyncConfig
+from uavterrain.sync.errors import SyncError
 from uavterrain.sync.registration import MarkerTrack, track_marker
 from uavterrain.sync.video import read_drone_video
 
@@ -121,13 +122,16 @@ def write_sync_yaml(results: list[SessionSync], path: Path) -> Path:
     return path
 
 
-def sync_sessions(section: Mapping[str, Any], *, raw_dir: Path | None = None,
+def sync_sessions(section: Mapping[str, Any], robot: Mapping[str, Any], *,
+                  raw_dir: Path | None = None,
                   interim_dir: Path | None = None, output: Path | None = None,
                   progress: bool = True) -> list[SessionSync]:
-    """The sync stage's clock part: every ingested session's offset into ``data/sync.yaml``."""
+    """The sync stage's clock part: every ingested session's offset into ``data/sync.yaml``.
+
+    ``section``: params ``sync``; ``robot``: params ``robot``."""
     from uavterrain.ingest.sessions import IngestError, discover_sessions
 
-    config = SyncConfig.from_params(section)
+    config = SyncConfig.from_params(section, robot)
     raw_dir = Path(raw_dir) if raw_dir is not None else paths.raw_dir()
     interim_dir = Path(interim_dir) if interim_dir is not None else paths.data_dir() / "interim"
     try:

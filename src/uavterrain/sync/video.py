@@ -10,7 +10,8 @@ import cv2
 import numpy as np
 import yaml
 
-from uavterrain.sync.config import VIDEO_FILE, VIDEO_META, SyncError
+from uavterrain.sync.config import VIDEO_FILE, VIDEO_META
+from uavterrain.sync.errors import SyncError
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ import shutil
 import tempfile
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -31,6 +31,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from uavterrain.core.atomic import staged_folder
 from uavterrain.core.geodesy import EnuFrame, GeodesyError
+from uavterrain.sim.errors import SimError
 from uavterrain.sim.records import OdometrySeries, Proprioception
 
 NS_PER_S = 1_000_000_000
@@ -47,7 +48,7 @@ GROUND_CAMERA_FRAME = "zed_left_camera_optical_frame"
 DISTORTION_COEFFICIENTS = {"plumb_bob": 5, "rational_polynomial": 8, "equidistant": 4}
 
 
-class RecorderError(RuntimeError):
+class RecorderError(SimError, RuntimeError):
     """A stream cannot become messages, or a bag or session folder cannot be written."""
 
 
@@ -60,7 +61,8 @@ class TopicSpec:
     rate_hz: float | None = None  # nominal; None: the median rate of the stamps
 
 
-#: the proprioceptive topics, in the bag's connection order (SIM.md "Vehicle and proprioception")
+#: the proprioceptive topics, in the bag's connection order
+#: (docs/simulator.md "Vehicle and proprioception")
 TOPICS: dict[str, TopicSpec] = {
     "imu": TopicSpec("/mti30/data", "sensor_msgs/msg/Imu", "imu_link", 0.0010, 100.0),
     "battery": TopicSpec("/battery_logs", "sensor_msgs/msg/BatteryState", "", 0.0030, 10.0),
@@ -128,7 +130,8 @@ def _check_quaternions(topic: str, t: np.ndarray, q: np.ndarray) -> None:
         return
     bad = np.abs(np.linalg.norm(q, axis=1) - 1.0) > 1e-6
     if bad.any():
-        raise RecorderError(f"{topic}: orientation is not a unit quaternion at t = {t[bad][0]:.9f} s")
+        raise RecorderError(f"{topic}: orientation is not a unit quaternion "
+                            f"at t = {t[bad][0]:.9f} s")
 
 
 def _diag(values: Sequence[float]) -> np.ndarray:
@@ -205,7 +208,8 @@ class _Messages:
 
     def nav_sat_fix(self, ns: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray,
                     sigma_m: np.ndarray) -> Iterator[Any]:
-        fix, status = self.types["sensor_msgs/msg/NavSatFix"], self.types["sensor_msgs/msg/NavSatStatus"]
+        fix = self.types["sensor_msgs/msg/NavSatFix"]
+        status = self.types["sensor_msgs/msg/NavSatStatus"]
         # a Reach RS tracks GPS, GLONASS, Galileo and BeiDou; an RTK-fixed solution is GBAS_FIX
         service = (status.SERVICE_GPS | status.SERVICE_GLONASS | status.SERVICE_GALILEO
                    | status.SERVICE_COMPASS)
@@ -229,7 +233,8 @@ class _Messages:
             yield image(header=self.header(stamp, spec.frame_id), format="jpeg", data=data)
         # zip stops at the shorter input: a count mismatch is caught by the recorder
 
-    def camera_infos(self, ns: np.ndarray, spec: TopicSpec, fields: dict[str, Any]) -> Iterator[Any]:
+    def camera_infos(self, ns: np.ndarray, spec: TopicSpec,
+                     fields: dict[str, Any]) -> Iterator[Any]:
         info = self.types["sensor_msgs/msg/CameraInfo"]
         for stamp in ns.tolist():
             yield info(header=self.header(stamp, spec.frame_id), **fields)
@@ -246,7 +251,8 @@ def _camera_info_fields(types: Any, topic: str, width: int, height: int, K: Any,
                             f"known: {sorted(DISTORTION_COEFFICIENTS)}")
     if len(d) != DISTORTION_COEFFICIENTS[distortion_model] or not np.isfinite(d).all():
         raise RecorderError(f"{topic}: {distortion_model} needs "
-                            f"{DISTORTION_COEFFICIENTS[distortion_model]} finite coefficients, got {d}")
+                            f"{DISTORTION_COEFFICIENTS[distortion_model]} finite coefficients, "
+                            f"got {d}")
     if not (int(width) > 0 and int(height) > 0):
         raise RecorderError(f"{topic}: image size must be positive, got {width} x {height}")
     roi = types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
@@ -332,7 +338,8 @@ class BagRecorder:
                       angular_velocity=imu.angular_velocity,
                       linear_acceleration=imu.linear_acceleration)
         _check_quaternions(TOPICS["imu"].name, imu.t, imu.orientation_xyzw)
-        _check_finite(TOPICS["battery"].name, bat.t, voltage_v=bat.voltage_v, current_a=bat.current_a)
+        _check_finite(TOPICS["battery"].name, bat.t, voltage_v=bat.voltage_v,
+                      current_a=bat.current_a)
         for key, odom in (("wheel_odom", wheel), ("rtk_odom", rtk)):
             _check_finite(TOPICS[key].name, odom.t, position_m=odom.position_m,
                           orientation=odom.orientation_xyzw, linear_velocity=odom.linear_velocity,
@@ -344,7 +351,8 @@ class BagRecorder:
         try:
             lat, lon, alt = EnuFrame(origin).to_geodetic(np.asarray(rtk.position_m).reshape(-1, 3))
         except GeodesyError as err:
-            raise RecorderError(f"{TOPICS['fix'].name}: cannot convert the RTK fixes: {err}") from err
+            raise RecorderError(f"{TOPICS['fix'].name}: cannot convert the RTK fixes: "
+                                f"{err}") from err
         m = self._messages
         self._add(
             (TOPICS["imu"], imu.t, lambda ns: m.imu(ns, imu), None),
@@ -407,7 +415,8 @@ class BagRecorder:
                                         dir=self.path.parent))
         partial = scratch / self.path.name  # same name: metadata.yaml refers to <name>.db3
         try:
-            with Writer(partial, version=BAG_VERSION, storage_plugin=StoragePlugin.SQLITE3) as writer:
+            with Writer(partial, version=BAG_VERSION,
+                        storage_plugin=StoragePlugin.SQLITE3) as writer:
                 connections = [writer.add_connection(s.spec.name, s.spec.msgtype,
                                                      typestore=self.typestore) for s in streams]
                 merged = heapq.merge(*(self._serialised(r, s) for r, s in enumerate(streams)))
@@ -434,7 +443,7 @@ def _session_yaml(meta: dict[str, Any], recorder: BagRecorder, origin: Any) -> s
     doc: dict[str, Any] = {key: meta[key] for key in SESSION_REQUIRED_KEYS}
     date = meta.get("date")
     if date is None and recorder.start_ns is not None:
-        date = datetime.fromtimestamp(recorder.start_ns / NS_PER_S, tz=timezone.utc).date()
+        date = datetime.fromtimestamp(recorder.start_ns / NS_PER_S, tz=UTC).date()
     doc["date"] = None if date is None else str(date)
     doc["notes"] = meta.get("notes", "")
     doc.update({k: v for k, v in meta.items() if k not in doc})

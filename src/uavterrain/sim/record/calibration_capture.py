@@ -11,9 +11,9 @@ to ``folder``::
     camera_info.yaml        ROS camera_info layout (camera_calibration_parsers)
     capture.yaml            board geometry, frame definitions and the taped placements
 
-The placements in ``capture.yaml`` are measured with a tape (truth + Gaussian error), as SIM.md
-asks; the true ones, and the true ``T_base_cam``, are returned (and written to sim truth by
-:func:`write_calibration_truth`), never put into ``folder``.
+The placements in ``capture.yaml`` are measured with a tape (truth + Gaussian error), as
+docs/simulator.md asks; the true ones, and the true ``T_base_cam``, are returned (and written to sim
+truth by :func:`write_calibration_truth`), never put into ``folder``.
 """
 
 from __future__ import annotations
@@ -28,11 +28,12 @@ import numpy as np
 import yaml
 
 from uavterrain.core.geometry import OPTICAL_FROM_BODY, rpy_from_rotation
-from uavterrain.sim.render.camera import PinholeCamera, SensorModel, apply_sensor, zed_x_left
+from uavterrain.sim.errors import SimError
 from uavterrain.sim.record.capture import GroundCameraMount, render_frame
+from uavterrain.sim.render.camera import PinholeCamera, SensorModel, apply_sensor, zed_x_left
+from uavterrain.sim.render.renderer import prepare_world
 from uavterrain.sim.world.materials import MATERIAL_INDEX
 from uavterrain.sim.world.random_fields import smooth_uniform
-from uavterrain.sim.render.renderer import prepare_world
 from uavterrain.sim.world.surface import paint_ground
 from uavterrain.sim.world.world import World
 
@@ -56,7 +57,7 @@ PLACEMENT_TEXT = (
     "face thickness_m above the ground plane. Measured with a tape: see `measurement`.")
 
 
-class CalibrationCaptureError(ValueError):
+class CalibrationCaptureError(SimError, ValueError):
     """A calibration capture cannot be made: bad board, placement out of the area or out of view."""
 
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from dataclasses import dataclass, field
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -21,20 +21,24 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from uavterrain.core.geodesy import GeodeticPoint, enu_offset_origin
-from uavterrain.sim.render.appearance import appearance_contrast
-from uavterrain.sim.record.capture import (GroundCameraMount, add_ground_camera, prepare_session_world,
-                                    record_drone_video)
-from uavterrain.sim.record.calibration_capture import calibration_stream, record_calibration
 from uavterrain.sim.config import FOREST_SITES, TERRAIN_OF_SITE, SimConfig
-from uavterrain.sim.vehicle.proprioception import simulate_proprioception
-from uavterrain.sim.records import Proprioception
-from uavterrain.sim.render.renderer import Lighting
 from uavterrain.sim.record.bag import write_session
-from uavterrain.sim.world.terrain import build_campus_world, build_site_world, site_summary
-from uavterrain.sim.vehicle.drone import DroneConfig, DroneTrajectory
-from uavterrain.sim.render.solar import daylight
+from uavterrain.sim.record.calibration_capture import calibration_stream, record_calibration
+from uavterrain.sim.record.capture import (
+    GroundCameraMount,
+    add_ground_camera,
+    prepare_session_world,
+    record_drone_video,
+)
 from uavterrain.sim.record.survey import SurveyPlan, record_survey
 from uavterrain.sim.record.truth import add_truth_items, write_site_truth, write_truth_readme
+from uavterrain.sim.records import Proprioception
+from uavterrain.sim.render.appearance import appearance_contrast
+from uavterrain.sim.render.renderer import Lighting
+from uavterrain.sim.render.solar import daylight
+from uavterrain.sim.vehicle.drone import DroneConfig, DroneTrajectory
+from uavterrain.sim.vehicle.proprioception import simulate_proprioception
+from uavterrain.sim.world.terrain import build_campus_world, build_site_world, site_summary
 from uavterrain.sim.world.world import World
 
 ROBOT = "Clearpath Warthog (simulated)"
@@ -159,7 +163,8 @@ def write_flight_truth(folder: Path, flight: DroneTrajectory) -> None:
     """The drone camera's true states at each video frame: ``flight.parquet``."""
     pd.DataFrame({
         "t": flight.t, "t_drone": flight.t_drone,
-        "x_m": flight.position_m[:, 0], "y_m": flight.position_m[:, 1], "z_m": flight.position_m[:, 2],
+        "x_m": flight.position_m[:, 0], "y_m": flight.position_m[:, 1],
+        "z_m": flight.position_m[:, 2],
         "yaw_rad": flight.yaw_rad, "tilt_roll_rad": flight.tilt_rad[:, 0],
         "tilt_pitch_rad": flight.tilt_rad[:, 1],
     }).to_parquet(folder / "flight.parquet", index=False)

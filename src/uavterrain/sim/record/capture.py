@@ -16,24 +16,46 @@ import cv2
 import numpy as np
 import yaml
 
-from uavterrain.sim.render.camera import (PinholeCamera, SensorModel, apply_sensor, auto_exposure, body_pose,
-                                   camera_pose, encode_jpeg, mavic_3e, mount_transform, nadir_pose,
-                                   zed_x_left)
-from uavterrain.sim.vehicle.drone import DroneConfig, DroneTrajectory, fly_drone
-from uavterrain.sim.record.bag import (GROUND_CAMERA_FRAME, GROUND_CAMERA_INFO_TOPIC, GROUND_IMAGE_TOPIC,
-                                     BagRecorder)
+from uavterrain.sim.errors import SimError
+from uavterrain.sim.record.bag import (
+    GROUND_CAMERA_FRAME,
+    GROUND_CAMERA_INFO_TOPIC,
+    GROUND_IMAGE_TOPIC,
+    BagRecorder,
+)
 from uavterrain.sim.records import TrueMotion
-from uavterrain.sim.render.renderer import (Lighting, RenderWorld, Scene, prepare_world, render,
-                                     robot_box)
+from uavterrain.sim.render.camera import (
+    PinholeCamera,
+    SensorModel,
+    apply_sensor,
+    auto_exposure,
+    body_pose,
+    camera_pose,
+    encode_jpeg,
+    mavic_3e,
+    mount_transform,
+    nadir_pose,
+    zed_x_left,
+)
+from uavterrain.sim.render.renderer import (
+    Lighting,
+    RenderWorld,
+    Scene,
+    prepare_world,
+    render,
+    robot_box,
+)
+from uavterrain.sim.vehicle.drone import DroneConfig, DroneTrajectory, fly_drone
 
 
-class CaptureError(RuntimeError):
+class CaptureError(SimError, RuntimeError):
     """A camera recording cannot be made (bad rate, video writer failure)."""
 
 
 @dataclass(frozen=True)
 class GroundCameraMount:
-    """The ZED X left camera on the Warthog: position in base_link and tilt (the true extrinsics)."""
+    """The ZED X left camera on the Warthog: position in base_link and tilt (the true
+    extrinsics)."""
 
     xyz_m: tuple[float, float, float] = (0.80, 0.06, 0.80)   # ahead of the 0.76 m body front
     rpy_rad: tuple[float, float, float] = (0.004, 0.035, 0.0)  # about level, slightly down
@@ -71,7 +93,7 @@ def ground_camera_jpegs(rw: RenderWorld, truth: TrueMotion, stamps_s: np.ndarray
                         quality: int, sensor: SensorModel = SensorModel()) -> Iterator[bytes]:
     """JPEG frames of the ground camera at ``stamps_s``, rendered lazily one by one."""
     T_base_cam = mount.transform()
-    for k, (t, T_world_base) in enumerate(zip(stamps_s, pose_at(truth, stamps_s))):
+    for k, (_t, T_world_base) in enumerate(zip(stamps_s, pose_at(truth, stamps_s))):
         radiance = render_frame(rw, camera, camera_pose(T_world_base, T_base_cam), T_world_base,
                                 seed=k)
         image, _ = apply_sensor(radiance, rng, sensor)
@@ -85,7 +107,8 @@ def add_ground_camera(recorder: BagRecorder, rw: RenderWorld, truth: TrueMotion,
     camera = zed_x_left(scale)
     stamps = frame_times(truth.t[0], truth.t[-1], rate_hz)
     recorder.write_compressed_images(GROUND_IMAGE_TOPIC, GROUND_CAMERA_FRAME, stamps,
-                                     ground_camera_jpegs(rw, truth, stamps, camera, mount, rng, quality),
+                                     ground_camera_jpegs(rw, truth, stamps, camera, mount, rng,
+                                                         quality),
                                      rate_hz=rate_hz)
     recorder.write_camera_info(GROUND_CAMERA_INFO_TOPIC, GROUND_CAMERA_FRAME, stamps, camera.width,
                                camera.height, camera.K, np.zeros(5), rate_hz=rate_hz)

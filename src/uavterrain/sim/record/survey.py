@@ -17,13 +17,20 @@ import yaml
 
 from uavterrain.core.atomic import staged_folder
 from uavterrain.core.geodesy import enu_to_geodetic
-from uavterrain.sim.render.camera import apply_sensor, auto_exposure, encode_jpeg, mavic_3e, nadir_pose
+from uavterrain.sim.errors import SimError
+from uavterrain.sim.render.camera import (
+    apply_sensor,
+    auto_exposure,
+    encode_jpeg,
+    mavic_3e,
+    nadir_pose,
+)
 from uavterrain.sim.render.renderer import Scene, prepare_world, render
 from uavterrain.sim.render.solar import daylight
 from uavterrain.sim.world.world import World
 
 
-class SurveyError(ValueError):
+class SurveyError(SimError, ValueError):
     """The survey cannot be flown (bad parameters, a site too small for one line)."""
 
 
@@ -99,13 +106,16 @@ def record_survey(folder: Path, world: World, scale: int, origin, start_time_s: 
                           "tilt_roll_rad": tilt[0], "tilt_pitch_rad": tilt[1]})
         pd.DataFrame(rows).to_csv(scratch / "poses.csv", index=False)
         meta = {
-            "camera": "DJI Mavic 3E wide (simulated)", "width": camera.width, "height": camera.height,
+            "camera": "DJI Mavic 3E wide (simulated)", "width": camera.width,
+            "height": camera.height,
             "camera_matrix": np.asarray(camera.K).round(6).tolist(),
             "distortion_coefficients": [0.0] * 5, "gimbal": "nadir (pitch -90 deg)",
             "poses": {"time_s": "UTC seconds", "latitude_deg/longitude_deg": "RTK, WGS84",
                       "altitude_m": "above the take-off point",
                       "yaw_deg": "compass heading of the image top, clockwise from north"},
-            "take_off_point_wgs84": [float(v) for v in np.ravel(enu_to_geodetic([*take_off, ground0], origin))],
+            "take_off_point_wgs84": [float(v) for v in
+                                     np.ravel(enu_to_geodetic([*take_off, ground0], origin))],
         }
-        (scratch / "camera.yaml").write_text(yaml.safe_dump(meta, sort_keys=False), encoding="utf-8")
+        (scratch / "camera.yaml").write_text(yaml.safe_dump(meta, sort_keys=False),
+                                             encoding="utf-8")
     return pd.DataFrame(truth)

@@ -8,7 +8,7 @@ Layout (one folder per session, plus a README that says the same for a person)::
     sim_truth/<session>/truth.yaml      site and ENU origin, clock facts, items later stages add
 
 Only tests, the ``sim_check`` stage and the closed-loop part of the campus demo read it; the
-pipeline stages never do (DESIGN.md "Boundaries"). A session folder is written into a hidden
+pipeline stages never do (docs/design.md "Boundaries"). A session folder is written into a hidden
 sibling and renamed into place, so one that exists is complete. Items added afterwards (the
 drone's true clock offset, true extrinsics, per-patch world features…) go through
 :func:`add_truth_items`, which rewrites ``truth.yaml`` atomically.
@@ -26,6 +26,7 @@ import pandas as pd
 import yaml
 
 from uavterrain.core.atomic import staged_folder
+from uavterrain.sim.errors import SimError
 from uavterrain.sim.records import TrueMotion
 from uavterrain.sim.world.world import LAYERS, World
 
@@ -51,7 +52,7 @@ MOTION_COLUMNS: dict[str, str] = {
 RESERVED_KEYS = ("session", "site", "enu_origin", "world", "motion", "clock")
 
 
-class TruthError(ValueError):
+class TruthError(SimError, ValueError):
     """Sim truth is missing, malformed, or would be overwritten."""
 
 
@@ -110,6 +111,21 @@ def write_truth_readme(truth_dir: Path | str) -> Path:
     truth_dir.mkdir(parents=True, exist_ok=True)
     layers = "\n".join(f"| `{name}` | {dtype} | {unit} |" for name, (dtype, unit) in LAYERS.items())
     columns = "\n".join(f"| `{name}` | {unit} |" for name, unit in MOTION_COLUMNS.items())
+    files = {
+        "<session>/world/layers.npz": "the site's raster layers (below); cell `[i, j]` is centred "
+                                      "at `x0 + j·res` east, `y0 + i·res` north",
+        "<session>/world/objects.parquet": "discrete objects (rocks, roots, logs, holes…): "
+                                           "`kind, x, y` in m ENU, plus sizes",
+        "<session>/world/world.json": "site, resolution, raster origin `(x0, y0)`, seed, layer "
+                                      "dtypes and units",
+        "<session>/motion.parquet": "the true motion of base_link (columns below), at the IMU "
+                                    "rate or finer",
+        f"<session>/{TRUTH_YAML}": "site, the WGS84 origin of the site's ENU frame, clock facts, "
+                                   "and items added by later simulation steps (true extrinsics, "
+                                   "drone clock offset, the sun of the session, relief shading "
+                                   "against albedo texture per material), each under its own key",
+    }
+    layout = "\n".join(f"| `{path}` | {what} |" for path, what in files.items())
     text = f"""# Simulator truth
 
 What the simulated recordings in `data/raw/` were made from. Read only by tests, the `sim_check`
@@ -120,11 +136,7 @@ read it, so nothing here can leak into a result.
 
 | path | what |
 |---|---|
-| `<session>/world/layers.npz` | the site's raster layers (below); cell `[i, j]` is centred at `x0 + j·res` east, `y0 + i·res` north |
-| `<session>/world/objects.parquet` | discrete objects (rocks, roots, logs, holes…): `kind, x, y` in m ENU, plus sizes |
-| `<session>/world/world.json` | site, resolution, raster origin `(x0, y0)`, seed, layer dtypes and units |
-| `<session>/motion.parquet` | the true motion of base_link (columns below), at the IMU rate or finer |
-| `<session>/{TRUTH_YAML}` | site, the WGS84 origin of the site's ENU frame, clock facts, and items added by later simulation steps (true extrinsics, drone clock offset, the sun of the session, relief shading against albedo texture per material), each under its own key |
+{layout}
 
 Times are float64 seconds in the robot clock, the clock of the bag's header stamps. Frames follow
 REP 103/105: local ENU per site (x east, y north, metres), yaw counter-clockwise from east.

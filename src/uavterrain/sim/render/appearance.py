@@ -1,8 +1,8 @@
 """How much of the ground's rendered contrast is relief? (sim side, measured on the full world)
 
 A camera sees relief only through shading: the radiance of a ground cell is its albedo times the
-irradiance its surface normal receives (:func:`~uavterrain.sim.render.renderer.ground_irradiance`). In
-log units the two add, ``log L = log albedo + log E``, so their contrasts compare directly. Over
+irradiance its surface normal receives (:func:`~uavterrain.sim.render.renderer.ground_irradiance`).
+In log units the two add, ``log L = log albedo + log E``, so their contrasts compare directly. Over
 the band of wavelengths a wheel feels and a patch resolves (default 0.1–1 m: above two cells of
 the stored truth raster, below a wheelbase), the standard deviation of each term per material is
 what decides whether the relief that drives M_z reaches the pixels, or is buried under texture
@@ -21,8 +21,9 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from uavterrain.sim.world.materials import MATERIALS
+from uavterrain.sim.errors import SimError
 from uavterrain.sim.render.renderer import Lighting, ground_irradiance
+from uavterrain.sim.world.materials import MATERIALS
 from uavterrain.sim.world.world import World
 
 __all__ = ["RELIEF_BAND_M", "AppearanceError", "appearance_contrast", "band_log_std"]
@@ -33,7 +34,7 @@ RELIEF_BAND_M = (0.1, 1.0)
 MIN_AREA_SHARE = 0.02
 
 
-class AppearanceError(ValueError):
+class AppearanceError(SimError, ValueError):
     """A band or layer the contrast measurement cannot use."""
 
 

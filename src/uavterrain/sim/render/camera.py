@@ -1,8 +1,9 @@
 """The simulated cameras: ideal pinholes, their poses, and the sensor effects they share.
 
-Both cameras go through the same renderer (``uavterrain.sim.render.renderer``) and the same sensor chain
-(:func:`apply_sensor`, :func:`encode_jpeg`); they differ only in resolution, intrinsics and pose, so
-any advantage of one view comes from geometry, never from a per-view fudge (DESIGN.md).
+Both cameras go through the same renderer (``uavterrain.sim.render.renderer``) and the same sensor
+chain (:func:`apply_sensor`, :func:`encode_jpeg`); they differ only in resolution, intrinsics and
+pose, so any advantage of one view comes from geometry, never from a per-view fudge
+(docs/design.md).
 """
 
 from __future__ import annotations
@@ -12,15 +13,20 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from uavterrain.core.geometry import OPTICAL_FROM_BODY, compose_transform, rotation_from_rpy, \
-    scale_intrinsics
+from uavterrain.core.geometry import (
+    OPTICAL_FROM_BODY,
+    compose_transform,
+    rotation_from_rpy,
+    scale_intrinsics,
+)
+from uavterrain.sim.errors import SimError
 
 #: where the ZED X left camera sits in base_link (m): just ahead of the body's front face
 #: (x = 0.76 m) so that no ray of its ±52° field of view can meet the robot's own box.
 ZED_X_MOUNT_XYZ_M = (0.78, 0.0, 0.80)
 
 
-class CameraError(ValueError):
+class CameraError(SimError, ValueError):
     """A camera is malformed (size, intrinsics) or a sensor input is out of range."""
 
 

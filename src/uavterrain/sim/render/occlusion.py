@@ -8,8 +8,8 @@ measured visible-ground fraction, to compare with the gap probability
 
     P_gap = exp(-G · ∫ LAD dl)      (along the pixel's path inside the canopy, G = 0.5)
 
-which over a uniform canopy lower than the camera is SIM.md's exp(-G·LAI / cos θ); clumping
-(Ω < 1) shows as the measured fraction exceeding the mean prediction.
+which over a uniform canopy lower than the camera is docs/simulator.md's exp(-G·LAI / cos θ);
+clumping (Ω < 1) shows as the measured fraction exceeding the mean prediction.
 """
 
 from __future__ import annotations
@@ -46,7 +46,8 @@ def canopy_optical_depth(world: World, eye_m: np.ndarray, targets_m: np.ndarray,
     """(N,) ∫ LAD dl along the segments from ``eye_m`` (3,) to ``targets_m`` (N, 3), inside the
     canopy slab [ground, ground + canopy height] of the world (midpoint rule)."""
     frac = (np.arange(samples) + 0.5) / samples
-    points = eye_m[None, None, :] + frac[None, :, None] * (targets_m[:, None, :] - eye_m[None, None, :])
+    points = (eye_m[None, None, :]
+              + frac[None, :, None] * (targets_m[:, None, :] - eye_m[None, None, :]))
     x, y, z = points[..., 0], points[..., 1], points[..., 2]
     ok = world.contains(x, y)
     xs, ys = np.where(ok, x, targets_m[:, None, 0]), np.where(ok, y, targets_m[:, None, 1])
@@ -69,7 +70,8 @@ def sample_visibility(rw: RenderWorld, rw_bare: RenderWorld, camera: PinholeCame
     ground = bare.kind == HitKind.GROUND
     target = bare.point_m[ground].astype(np.float64)
     hit = real.point_m[ground].astype(np.float64)
-    same = (real.kind[ground] == HitKind.GROUND) & (np.linalg.norm(hit - target, axis=1) < SAME_POINT_M)
+    same = ((real.kind[ground] == HitKind.GROUND)
+            & (np.linalg.norm(hit - target, axis=1) < SAME_POINT_M))
     eye = np.asarray(T_world_cam, dtype=np.float64)[:3, 3]
     depth = canopy_optical_depth(rw.world, eye, target)
     return OcclusionSample(np.hypot(*(target[:, :2] - eye[:2]).T), same, depth)
@@ -105,17 +107,20 @@ def prepare_pair(world: World) -> tuple[RenderWorld, RenderWorld]:
 
 
 def measure_site_visibility(world: World, truth, flight, mount, scale: int, frames: int = 4,
-                            edges_m: np.ndarray = np.arange(1.0, 11.0, 1.0),
+                            edges_m: np.ndarray | None = None,
                             ) -> tuple[pd.DataFrame, dict[str, float]]:
     """The visibility curve of the ground camera and the nadir fraction of the drone on one site.
 
     ``frames`` instants are spread over the straight runs of ``truth``; the ground camera is at
     its ``mount`` on the true robot pose, the drone at its flight pose nearest in time.
+    ``edges_m`` are the distance bin edges (m), by default 1 m bins from 1 to 10 m.
     """
-    from uavterrain.sim.render.camera import camera_pose, mavic_3e, nadir_pose, zed_x_left
     from uavterrain.sim.record.capture import pose_at
+    from uavterrain.sim.render.camera import camera_pose, mavic_3e, nadir_pose, zed_x_left
     from uavterrain.sim.render.renderer import robot_box
 
+    if edges_m is None:
+        edges_m = np.arange(1.0, 11.0, 1.0)
     rw, rw_bare = prepare_pair(world)
     straight = np.flatnonzero(truth.segment == "straight")
     picks = truth.t[straight[np.linspace(0, len(straight) - 1, frames).astype(int)]]
@@ -123,8 +128,10 @@ def measure_site_visibility(world: World, truth, flight, mount, scale: int, fram
     for t, T_world_base in zip(picks, pose_at(truth, picks)):
         scene = Scene(bodies=(robot_box(T_world_base),), lighting=rw.lighting)
         ground_samples.append(sample_visibility(rw, rw_bare, zed_x_left(scale),
-                                                camera_pose(T_world_base, mount.transform()), scene))
+                                                camera_pose(T_world_base, mount.transform()),
+                                                scene))
         k = int(np.argmin(np.abs(flight.t - t)))
-        T_drone = nadir_pose(tuple(flight.position_m[k]), float(flight.yaw_rad[k]), tuple(flight.tilt_rad[k]))
+        T_drone = nadir_pose(tuple(flight.position_m[k]), float(flight.yaw_rad[k]),
+                             tuple(flight.tilt_rad[k]))
         nadir_samples.append(sample_visibility(rw, rw_bare, mavic_3e(scale), T_drone, scene))
     return visibility_curve(ground_samples, edges_m), nadir_visibility(nadir_samples)

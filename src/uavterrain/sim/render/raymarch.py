@@ -1,7 +1,7 @@
 """Numba kernels of the renderer: height-field march, leaf-voxel DDA, boxes, texture filtering.
 
-Everything here works on plain arrays prepared by ``uavterrain.sim.render.renderer``; nothing knows which
-camera asked. Units: metres and radians in the world (ENU); "grid" coordinates ``(u, v)`` are
+Everything here works on plain arrays prepared by ``uavterrain.sim.render.renderer``; nothing knows
+which camera asked. Units: metres and radians in the world (ENU); "grid" coordinates ``(u, v)`` are
 raster columns and rows (``u = (x - x0) / res``): the sample ``[i, j]`` sits at ``(u, v) = (j, i)``.
 
 Pyramids are stored flat: level ``L`` of a pyramid occupies ``flat[off[L] : off[L] + nh[L]·nw[L]]``
@@ -114,7 +114,8 @@ def hit_boxes(o, d, boxes):
 
 @njit(cache=True)
 def under_a_box(x, y, boxes):
-    """Whether ENU ``(x, y)`` lies in the footprint of a box: its body has pushed the plants aside."""
+    """Whether ENU ``(x, y)`` lies in the footprint of a box: its body has pushed the plants
+    aside."""
     for b in range(boxes.shape[0]):
         inside = True
         for k in range(2):

@@ -1,7 +1,7 @@
 """One ray-casting renderer for every camera: height field + leaf voxels + oriented boxes.
 
 A camera is only a pose, intrinsics and a resolution here; the same code renders the robot's ZED X
-and the drone's Mavic 3E (DESIGN.md "Boundaries"). What a ray can hit:
+and the drone's Mavic 3E (docs/design.md "Boundaries"). What a ray can hit:
 
 - the ground: the bilinear surface through ``World.height_m``, found by a max-mipmap march with an
   exact per-cell solve, so a 3 cm root is never stepped over; its radiance (albedo lit by the
@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from uavterrain.sim.errors import SimError
 from uavterrain.sim.render import raymarch as rm
 from uavterrain.sim.render.camera import PinholeCamera
 from uavterrain.sim.world.world import World
@@ -40,7 +41,7 @@ ROBOT_SIZE_M = (1.52, 1.38, 0.83)
 SHADOW_REACH_M = 1.0
 
 
-class RendererError(ValueError):
+class RendererError(SimError, ValueError):
     """A render request is inconsistent: pose shape, prepared world vs lighting, bad body."""
 
 

@@ -18,6 +18,7 @@ from datetime import UTC, datetime
 
 import numpy as np
 
+from uavterrain.sim.errors import SimError
 from uavterrain.sim.render.renderer import Lighting
 
 __all__ = ["MIN_DAYLIGHT_ELEVATION_DEG", "SolarError", "daylight", "sun_direction_enu"]
@@ -26,7 +27,7 @@ __all__ = ["MIN_DAYLIGHT_ELEVATION_DEG", "SolarError", "daylight", "sun_directio
 MIN_DAYLIGHT_ELEVATION_DEG = 10.0
 
 
-class SolarError(ValueError):
+class SolarError(SimError, ValueError):
     """A time and place where the sun cannot light a daylight recording."""
 
 
@@ -44,7 +45,8 @@ def sun_direction_enu(unix_s: float, latitude_deg: float, longitude_deg: float) 
     (66.1, True)
     """
     when = datetime.fromtimestamp(float(unix_s), tz=UTC)
-    year_days = 366 if when.year % 4 == 0 and (when.year % 100 != 0 or when.year % 400 == 0) else 365
+    leap = when.year % 4 == 0 and (when.year % 100 != 0 or when.year % 400 == 0)
+    year_days = 366 if leap else 365
     hours = when.hour + when.minute / 60 + (when.second + when.microsecond / 1e6) / 3600
     gamma = 2 * math.pi / year_days * (when.timetuple().tm_yday - 1 + (hours - 12) / 24)
     equation_of_time_min = 229.18 * (0.000075 + 0.001868 * math.cos(gamma)

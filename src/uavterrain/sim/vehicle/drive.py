@@ -19,6 +19,7 @@ import numpy as np
 from scipy import interpolate, ndimage
 
 from uavterrain.sim.config import DriveConfig
+from uavterrain.sim.errors import SimError
 from uavterrain.sim.world.world import World
 
 RATE_HZ = 1000.0
@@ -44,7 +45,7 @@ CANDIDATE_HEADINGS = 24
 MAX_RUN_ATTEMPTS = 60
 
 
-class DriveError(ValueError):
+class DriveError(SimError, ValueError):
     """A drive cannot be planned in this world (site too small for the margin, bad config)."""
 
 

@@ -12,10 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from uavterrain.sim.errors import SimError
 from uavterrain.sim.records import TrueMotion
 
 
-class FlightError(ValueError):
+class FlightError(SimError, ValueError):
     """A flight cannot be planned (bad parameters, or no robot motion to follow)."""
 
 
@@ -49,8 +50,10 @@ class DroneTrajectory:
     clock_offset_s: float      # t_robot = t_drone + offset (truth)
 
 
-def _ou_process(n: int, dt: float, sigma: float, tau: float, rng: np.random.Generator) -> np.ndarray:
-    """Stationary Ornstein-Uhlenbeck samples (n,) with std ``sigma`` and correlation time ``tau``."""
+def _ou_process(n: int, dt: float, sigma: float, tau: float,
+                rng: np.random.Generator) -> np.ndarray:
+    """Stationary Ornstein-Uhlenbeck samples (n,) with std ``sigma`` and correlation time
+    ``tau``."""
     phi = np.exp(-dt / tau)
     out = np.empty(n)
     out[0] = rng.normal(0.0, sigma)

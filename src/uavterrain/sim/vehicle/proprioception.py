@@ -12,11 +12,23 @@ import numpy as np
 from scipy import signal
 
 from uavterrain.sim.config import DriveConfig
+from uavterrain.sim.errors import SimError
+from uavterrain.sim.records import (
+    BatterySeries,
+    ImuSeries,
+    OdometrySeries,
+    Proprioception,
+    TrueMotion,
+)
 from uavterrain.sim.vehicle.drive import DT_S, RATE_HZ, PlannedPath, plan_drive
-from uavterrain.sim.records import (BatterySeries, ImuSeries, OdometrySeries, Proprioception,
-                                    TrueMotion)
-from uavterrain.sim.vehicle.warthog import (G_MPS2, WARTHOG, VehicleMotion, Warthog, battery_state,
-                                    simulate_vehicle)
+from uavterrain.sim.vehicle.warthog import (
+    G_MPS2,
+    WARTHOG,
+    VehicleMotion,
+    Warthog,
+    battery_state,
+    simulate_vehicle,
+)
 from uavterrain.sim.world.world import World
 
 IMU_RATE_HZ, BATTERY_RATE_HZ, ODOMETRY_RATE_HZ, RTK_RATE_HZ = 100.0, 10.0, 20.0, 5.0
@@ -32,7 +44,7 @@ RTK_SIGMA_PER_LAI = 0.5
 RTK_CANOPY_RADIUS_M = 1.5
 
 
-class ProprioceptionError(ValueError):
+class ProprioceptionError(SimError, ValueError):
     """The drive is too short to measure, or a sensor cannot be simulated on it."""
 
 

@@ -12,7 +12,7 @@ and each tyre is a unilateral spring-damper pressed by the rigid-wheel envelope 
 under it. With identical tyres the four modes decouple: heave ``sqrt(4k/M)``, roll
 ``sqrt(4k·b²/I_xx)``, pitch ``sqrt(4k·a²/I_yy)`` (a, b half wheelbase and half track).
 
-Power follows SIM.md: ``P = P_hotel + (F_x·v + μ_t·M·g·(L/2)·|ω_z|)/η`` with
+Power follows docs/simulator.md: ``P = P_hotel + (F_x·v + μ_t·M·g·(L/2)·|ω_z|)/η`` with
 ``F_x = Crr·M·g·cos α + M·g·sin α + M·a_x + F_veg``; the drivetrain does not regenerate, so
 the traction term is clipped at zero on descents and while braking.
 """
@@ -25,6 +25,7 @@ import numba
 import numpy as np
 from scipy import ndimage
 
+from uavterrain.sim.errors import SimError
 from uavterrain.sim.vehicle.drive import DT_S, PlannedPath
 from uavterrain.sim.world.world import World
 
@@ -36,13 +37,13 @@ ENVELOPE_STEP_M = 0.01
 TYRE_LINES = 5
 
 
-class VehicleError(ValueError):
+class VehicleError(SimError, ValueError):
     """Vehicle parameters or inputs to the dynamics are inconsistent."""
 
 
 @dataclass(frozen=True)
 class Warthog:
-    """Clearpath Warthog with payload (SIM.md "Vehicle"). Lengths m, masses kg."""
+    """Clearpath Warthog with payload (docs/simulator.md "Vehicle"). Lengths m, masses kg."""
 
     mass_kg: float = 350.0
     length_m: float = 1.52
@@ -69,8 +70,8 @@ class Warthog:
     battery_resistance_ohm: float = 0.04
     #: vegetation drag per m² of swept leaf area (frontal width × pushed height × LAD): a
     #: stem-bending part (N/m²) and a part growing with v² (N·s²/m⁴); tall grass with
-    #: LAI ≈ 3.5 then costs ≈ 170 N, i.e. ≈ 0.4 kW at 1.5 m/s (SIM.md: 1.4–2.2 kW in all in
-    #: tall grass)
+    #: LAI ≈ 3.5 then costs ≈ 170 N, i.e. ≈ 0.4 kW at 1.5 m/s (docs/simulator.md: 1.4–2.2 kW in all
+    #: in tall grass)
     veg_drag_static_npm2: float = 25.0
     veg_drag_quadratic: float = 8.0
     imu_position_m: tuple[float, float, float] = (0.30, 0.0, 0.55)   # in base_link, on the deck
@@ -293,7 +294,7 @@ def vegetation_drag_n(canopy_height_m: np.ndarray, leaf_area_density: np.ndarray
 def compute_power_w(speed_mps: np.ndarray, yaw_rate_radps: np.ndarray, accel_mps2: np.ndarray,
                     crr: np.ndarray, slope_sin: np.ndarray, veg_drag_n: np.ndarray,
                     turn_friction: float, vehicle: Warthog = WARTHOG) -> np.ndarray:
-    """Electrical power (W) drawn from the battery, SIM.md's model (module docstring)."""
+    """Electrical power (W) drawn from the battery, docs/simulator.md's model (module docstring)."""
     mg = vehicle.mass_kg * G_MPS2
     cos_a = np.sqrt(np.clip(1.0 - slope_sin**2, 0.0, 1.0))
     fx = crr * mg * cos_a + mg * slope_sin + vehicle.mass_kg * accel_mps2 + veg_drag_n

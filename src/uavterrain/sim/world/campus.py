@@ -13,11 +13,23 @@ import numpy as np
 import pandas as pd
 
 from uavterrain.sim.world.materials import MATERIAL_INDEX, MATERIALS
-from uavterrain.sim.world.objects import (OBJECT_COLUMNS, ObjectError, Raster, draw_rocks, object_frame,
-                                    stamp_ridges, stamp_rocks)
+from uavterrain.sim.world.objects import (
+    OBJECT_COLUMNS,
+    ObjectError,
+    Raster,
+    draw_rocks,
+    object_frame,
+    stamp_ridges,
+    stamp_rocks,
+)
 from uavterrain.sim.world.random_fields import smooth_noise, smooth_uniform, smoothstep
-from uavterrain.sim.world.surface import (crr_layer, hidden_factors, paint_ground, roughness_layer,
-                                    topography_m)
+from uavterrain.sim.world.surface import (
+    crr_layer,
+    hidden_factors,
+    paint_ground,
+    roughness_layer,
+    topography_m,
+)
 from uavterrain.sim.world.vegetation import LAWN, MEADOW, grow_canopy
 from uavterrain.sim.world.world import World
 

@@ -1,8 +1,8 @@
 """Ground materials of the simulated sites: rolling resistance and appearance.
 
-A material fixes a *range* of rolling resistance (SIM.md "World"); where a cell falls inside the
-range follows a visible "variant" field that also blends the material's two colours (e.g. dry,
-pale gravel vs coarse, dark gravel), so appearance correlates with Crr without encoding it. The
+A material fixes a *range* of rolling resistance (docs/simulator.md "World"); where a cell falls
+inside the range follows a visible "variant" field that also blends the material's two colours (e.g.
+dry, pale gravel vs coarse, dark gravel), so appearance correlates with Crr without encoding it. The
 hidden moisture/compaction factor (±30 %) multiplies Crr on top and never touches the colours.
 
 Colours are linear-RGB reflectances (0..1), not sRGB: a renderer applies shading, exposure and the
@@ -22,8 +22,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from uavterrain.sim.errors import SimError
 
-class MaterialError(KeyError):
+
+class MaterialError(SimError, KeyError):
     """An unknown material name or index."""
 
 

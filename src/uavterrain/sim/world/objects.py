@@ -17,10 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from uavterrain.sim.errors import SimError
+
 OBJECT_COLUMNS = ["kind", "x", "y", "length_m", "width_m", "height_m", "yaw_rad", "layer", "under"]
 
 
-class ObjectError(ValueError):
+class ObjectError(SimError, ValueError):
     """An object request is malformed (rate, size range, raster)."""
 
 

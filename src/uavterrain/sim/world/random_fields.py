@@ -12,8 +12,10 @@ import cv2
 import numpy as np
 from scipy import special
 
+from uavterrain.sim.errors import SimError
 
-class FieldError(ValueError):
+
+class FieldError(SimError, ValueError):
     """A random-field request is malformed (shape, scale, fractions)."""
 
 

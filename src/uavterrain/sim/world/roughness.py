@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
+from uavterrain.sim.errors import SimError
+
 N0_CYCLE_PER_M = 0.1
 #: Gd(n0) of the ISO 8608 classes, m^3 (geometric mean of each class's range)
 ISO8608_CLASSES: dict[str, float] = {
@@ -22,7 +24,7 @@ ISO8608_CLASSES: dict[str, float] = {
 }
 
 
-class RoughnessError(ValueError):
+class RoughnessError(SimError, ValueError):
     """A roughness request is malformed (shape, resolution, PSD level)."""
 
 
@@ -58,7 +60,8 @@ def synthesize_iso8608(shape: tuple[int, int], resolution_m: float, gd_n0_m3: fl
     if len(shape) != 2 or min(shape) < 2:
         raise RoughnessError(f"shape must be (H, W) with H, W >= 2, got {shape}")
     if not resolution_m > 0 or not gd_n0_m3 >= 0:
-        raise RoughnessError(f"need resolution_m > 0 and gd_n0_m3 >= 0, got {resolution_m}, {gd_n0_m3}")
+        raise RoughnessError(f"need resolution_m > 0 and gd_n0_m3 >= 0, "
+                             f"got {resolution_m}, {gd_n0_m3}")
     h, w = shape
     ky = np.fft.fftfreq(h, d=resolution_m)
     kx = np.fft.rfftfreq(w, d=resolution_m)

@@ -3,7 +3,7 @@
 Three independent random fields keep what is seen apart from what is hidden:
 - ``variant`` (visible): blends each material's two colours and places Crr inside its range;
 - ``moisture``/compaction (hidden): multiplies Crr by 0.7–1.3 and sets ``damping_scale``;
-  it never enters the albedo (SIM.md: wet and dry soil can look alike);
+  it never enters the albedo (docs/simulator.md: wet and dry soil can look alike);
 - texture noise (visible): luminance at three scales and flecks; carries no physics.
 """
 

@@ -14,25 +14,46 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from uavterrain.sim.world.campus import build_campus_world
 from uavterrain.sim.config import FOREST_SITES, WorldConfig
+from uavterrain.sim.errors import SimError
+from uavterrain.sim.world.campus import build_campus_world
 from uavterrain.sim.world.materials import MATERIAL_INDEX, MATERIALS
-from uavterrain.sim.world.objects import (OBJECT_COLUMNS, Raster, carve_ruts, draw_holes, draw_logs,
-                                    draw_rocks, draw_ruts, stamp_holes, stamp_ridges, stamp_rocks)
+from uavterrain.sim.world.objects import (
+    OBJECT_COLUMNS,
+    Raster,
+    carve_ruts,
+    draw_holes,
+    draw_logs,
+    draw_rocks,
+    draw_ruts,
+    stamp_holes,
+    stamp_ridges,
+    stamp_rocks,
+)
 from uavterrain.sim.world.random_fields import partition_regions, smooth_noise, smooth_uniform
 from uavterrain.sim.world.roughness import N0_CYCLE_PER_M, transect_psd
-from uavterrain.sim.world.surface import (crr_layer, hidden_factors, paint_ground, roughness_layer,
-                                    topography_m)
+from uavterrain.sim.world.surface import (
+    crr_layer,
+    hidden_factors,
+    paint_ground,
+    roughness_layer,
+    topography_m,
+)
 from uavterrain.sim.world.trails import draw_roots, draw_trails, trail_distance_m
-from uavterrain.sim.world.vegetation import (SHRUB, TALL_GRASS, CanopyKind, block_clumping_index,
-                                       grow_canopy)
+from uavterrain.sim.world.vegetation import (
+    SHRUB,
+    TALL_GRASS,
+    CanopyKind,
+    block_clumping_index,
+    grow_canopy,
+)
 from uavterrain.sim.world.world import World
 
 __all__ = ["SITE_RECIPES", "Region", "SiteRecipe", "TerrainError", "build_campus_world",
            "build_site_world", "site_summary", "topography_m"]
 
 
-class TerrainError(ValueError):
+class TerrainError(SimError, ValueError):
     """An unknown site, or a world request that cannot be built."""
 
 

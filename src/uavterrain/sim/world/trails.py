@@ -2,8 +2,8 @@
 
 Trails are gently meandering paths in two rough families (about east–west and north–south), so
 that they cross and a straight run of the robot spends about half its length on a trail. Roots
-are Poisson along each trail's centreline, lying across the track (SIM.md: 3–10 cm thick, 0.2–1
-per metre travelled).
+are Poisson along each trail's centreline, lying across the track (docs/simulator.md: 3–10 cm thick,
+0.2–1 per metre travelled).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ The renderer turns ``leaf_area_density`` into seeded leaf voxels; here we only s
 LAI = LAD × height. Clumping comes from a lognormal LAD factor at 0.1–0.3 m scale (tufts and
 gaps between them): for a lognormal factor of log-std σ the nadir clumping index
 Ω = −ln E[exp(−G·LAI)] / (G·E[LAI]) falls from 1 as σ grows; σ = 0.55 gives Ω ≈ 0.87, 0.80 and
-0.75 at LAI 2, 3.5 and 5 (G = 0.5), inside the 0.7–0.9 that SIM.md asks for.
+0.75 at LAI 2, 3.5 and 5 (G = 0.5), inside the 0.7–0.9 that docs/simulator.md asks for.
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ class CanopyKind:
     rgb_b: tuple[float, float, float]
 
 
-# the stand LAI drifts over 2.2-4.8 so that, with the clumps, 1 m boxes stay within SIM.md's 2-5
+# the stand LAI drifts over 2.2-4.8 so that, with the clumps, 1 m boxes stay within
+# docs/simulator.md's 2-5
 TALL_GRASS = CanopyKind("tall_grass", (0.5, 1.5), (2.2, 4.8), 0.55, 0.2, 3.0, 0.4,
                         (0.05, 0.11, 0.03), (0.11, 0.13, 0.045))
 SHRUB = CanopyKind("shrub", (0.3, 1.0), (2.0, 4.0), 0.6, 0.3, 1.2, 0.6,

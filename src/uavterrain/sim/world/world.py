@@ -17,6 +17,8 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 
+from uavterrain.sim.errors import SimError
+
 #: Raster layers of a :class:`World`, with their dtype and unit.
 LAYERS: dict[str, tuple[str, str]] = {
     "height_m": ("float32", "m, visible ground surface incl. rocks, roots, logs, holes"),
@@ -32,7 +34,7 @@ LAYERS: dict[str, tuple[str, str]] = {
 }
 
 
-class WorldError(ValueError):
+class WorldError(SimError, ValueError):
     """A world's layers are inconsistent, or a query falls outside it."""
 
 
@@ -68,7 +70,8 @@ class World:
             layer = getattr(self, name)
             expected = shape + ((3,) if name in ("albedo", "canopy_albedo") else ())
             if layer.shape != expected:
-                raise WorldError(f"{self.site}: layer {name} has shape {layer.shape}, expected {expected}")
+                raise WorldError(f"{self.site}: layer {name} has shape {layer.shape}, "
+                                 f"expected {expected}")
         if not self.resolution_m > 0:
             raise WorldError(f"{self.site}: resolution_m must be > 0, got {self.resolution_m}")
 
@@ -134,13 +137,14 @@ class World:
         """(H, W) leaf-area index, m^2 of leaves per m^2 of ground."""
         return self.leaf_area_density * self.canopy_height_m
 
-    def downsampled(self, step: int) -> "World":
+    def downsampled(self, step: int) -> World:
         """Every ``step``-th cell of every layer (same origin, ``step``× the cell size)."""
         if step < 1:
             raise WorldError(f"downsampling step must be >= 1, got {step}")
         if step == 1:
             return self
-        layers = {name: np.ascontiguousarray(getattr(self, name)[::step, ::step]) for name in LAYERS}
+        layers = {name: np.ascontiguousarray(getattr(self, name)[::step, ::step])
+                  for name in LAYERS}
         return World(site=self.site, resolution_m=self.resolution_m * step,
                      origin_xy_m=self.origin_xy_m, objects=self.objects, seed=self.seed,
                      leaf_voxel_m=self.leaf_voxel_m, **layers)
@@ -161,7 +165,7 @@ class World:
         (folder / "world.json").write_text(json.dumps(meta, indent=2), encoding="utf-8")
 
     @classmethod
-    def load(cls, folder: Path) -> "World":
+    def load(cls, folder: Path) -> World:
         folder = Path(folder)
         meta = json.loads((folder / "world.json").read_text(encoding="utf-8"))
         with np.load(folder / "layers.npz") as layers:
@@ -179,7 +183,8 @@ def flat_world(size_m: float = 10.0, resolution_m: float = 0.02, site: str = "fl
     half = (n - 1) * resolution_m / 2
     zeros = np.zeros((n, n), np.float32)
     return World(site=site, resolution_m=resolution_m, origin_xy_m=(-half, -half),
-                 height_m=zeros.copy(), hidden_relief_m=zeros.copy(), material=np.zeros((n, n), np.uint8),
+                 height_m=zeros.copy(), hidden_relief_m=zeros.copy(),
+                 material=np.zeros((n, n), np.uint8),
                  crr=np.full((n, n), crr, np.float32), damping_scale=np.ones((n, n), np.float32),
                  canopy_height_m=zeros.copy(), leaf_area_density=zeros.copy(),
                  albedo=np.full((n, n, 3), albedo, np.float32),
