@@ -1,6 +1,7 @@
 """Benchmark: world synthesis and the proprioceptive drive of the default profile, per site.
 
-Prints, for each forest site of params.yaml, the world-synthesis time, the drive (plan + 1 kHz
+Prints, for each forest site of params.yaml, the world-synthesis time beside that of the same site
+with homogeneous ruggedness (w = 1, the world before patchy ruggedness), the drive (plan + 1 kHz
 dynamics + sensors) time per simulated minute, and the bag-writing time; then the total of the
 proprioception part of the `simulate` stage against its 60 s budget. Medians over --repeat runs.
 
@@ -14,13 +15,15 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from uavterrain.core.geodesy import enu_offset_origin
 from uavterrain.core.profiles import profile_params
 from uavterrain.sim.config import SimConfig
 from uavterrain.sim.record.bag import write_session
 from uavterrain.sim.record.campaign import site_streams
 from uavterrain.sim.vehicle.proprioception import simulate_proprioception
-from uavterrain.sim.world.terrain import build_site_world
+from uavterrain.sim.world.terrain import build_site_world, site_raster
 
 from timing import median_time
 
@@ -35,13 +38,20 @@ def main() -> None:
     config = SimConfig.from_params(profile_params(args.profile)["sim"])
     print(f"profile {args.profile}: {len(config.sites)} sites, {config.world.size_m} m at "
           f"{config.world.resolution_m} m, {config.drive.straight_s} s straight driving each")
-    print(f"{'site':<11}{'world s':>9}{'drive s':>9}{'sim min':>9}{'drive s/min':>12}{'bag s':>7}")
+    print(f"{'site':<11}{'world s':>9}{'w=1 s':>7}{'ratio':>7}{'drive s':>9}{'sim min':>9}"
+          f"{'drive s/min':>12}{'bag s':>7}")
+    homogeneous = np.ones(site_raster(config.world).shape, np.float32)
     total = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         for site in config.sites:
             world_t, world = median_time(
                 lambda site=site: build_site_world(site, config.world,
                                                    site_streams(config.seed, site)[0]),
+                args.repeat)
+            flat_t, _ = median_time(
+                lambda site=site: build_site_world(site, config.world,
+                                                   site_streams(config.seed, site)[0],
+                                                   ruggedness=homogeneous),
                 args.repeat)
             drive_t, proprio = median_time(
                 lambda site=site, world=world: simulate_proprioception(
@@ -55,8 +65,8 @@ def main() -> None:
                     Path(tmp) / f"{site}_{time.perf_counter_ns()}", meta, proprio, origin),
                 args.repeat)
             total += world_t + drive_t + bag_t
-            print(f"{site:<11}{world_t:9.2f}{drive_t:9.2f}{minutes:9.2f}{drive_t / minutes:12.2f}"
-                  f"{bag_t:7.2f}")
+            print(f"{site:<11}{world_t:9.2f}{flat_t:7.2f}{world_t / flat_t:7.2f}{drive_t:9.2f}"
+                  f"{minutes:9.2f}{drive_t / minutes:12.2f}{bag_t:7.2f}")
     print(f"proprioception part of simulate: {total:.1f} s (budget {BUDGET_S:.0f} s, "
           f"ratio {total / BUDGET_S:.2f})")
 

@@ -241,9 +241,11 @@ display(probes.pivot_table(index=["split", "metric", "probe"], columns="view",
 # recogniser* on the same statistics (a softmax regression that learns which terrain a patch
 # shows, then predicts that terrain's training mean, weighted by its class probabilities;
 # `accuracy` on held-out ground); and the true terrain (what recognising it every time would
-# score). Per cell: median ratio to the constant over the draws, its 10–90 % range, the share of
-# draws below 1; then the share of draws in which *all six* Whole cells (three metrics, two
-# views) are below the constant, the strictest form of the spatial criterion.
+# score). A fourth sees the statistics beside the true terrain: it beats the true terrain alone
+# only where the images carry something of the label beyond the terrain's name. Per cell: median
+# ratio to the constant over the draws, its 10–90 % range, the share of draws below 1; then the
+# share of draws in which *all six* Whole cells (three metrics, two views) are below the
+# constant, the strictest form of the spatial criterion.
 
 # %%
 pois = crossval.paired_pois(data, config.ugv_max_distance_m)
@@ -257,6 +259,9 @@ recognition = over_draws.dropna(subset=["accuracy"]).groupby("view")["accuracy"]
     ["median", "min", "max"])
 display(recognition.round(3).rename_axis("terrain recognised from the statistics, held out"))
 criterion_share = probe.share_all_below(over_draws)
+beyond_terrain = probe.share_beating(over_draws, probe.STATISTICS_AND_TERRAIN, "terrain (true)")
+display(beyond_terrain.unstack("view").rename_axis(
+    "share of draws: statistics + true terrain below true terrain alone"))
 network_cells = whole[whole["split"] == "spatial"]
 network_meets = bool((network_cells["rmse_mean"] < network_cells["constant_mean"]).all())
 display(Markdown(
@@ -336,7 +341,8 @@ save_figure(figures.plot_validation_curves(result.history, config.splits), "trai
 # %%
 document = metrics.training_metrics(
     summary, scoring.view_improvement(summary), intervals, skill, decomposition,
-    metrics.fold_draw_metrics(len(draws), criterion_share, recognition, draw_summary),
+    metrics.fold_draw_metrics(len(draws), criterion_share, recognition, draw_summary,
+                              beyond_terrain),
     {"seconds": elapsed, "images": images, "device": device.type,
      "precision": result.precision, "precision_reason": result.precision_reason})
 if recompute:

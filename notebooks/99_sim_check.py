@@ -112,6 +112,21 @@ pd.DataFrame(found.get("relief_visibility", []))
 pd.DataFrame(found.get("appearance_contrast", []))
 
 # %% [markdown]
+# ## Places, not luck
+# An image of a metre of ground is the same on every pass, so only the part of a label that a
+# second pass repeats can be learned from it (`uavterrain.simcheck.places`). Per site: the
+# Spearman agreement of the smoothed label over pairs of POIs from different straight runs of
+# one session at most 1 m apart, and its autocorrelation within runs at a 3 m lag. The world
+# is judged against Spearman ≥ 0.3 (≥ 50 pairs) on four of the five sites and an autocorrelation
+# ≥ 0.15 on every site; `places_agree` and `autocorrelated` say whether it passes.
+
+# %%
+for metric, summary in found.get("places", {}).items():
+    verdict = {k: summary[k] for k in ("places_agree", "autocorrelated", "sites_agreeing")}
+    print(metric, verdict)
+    display(pd.DataFrame(summary["sites"]).T)
+
+# %% [markdown]
 # The trained predictor (`06_training`, Whole row, both views and split modes) beside that floor
 # and its own constant predictor; `gap_closed_*` is the share of the constant-to-oracle gap each
 # view's images closed (1: the floor reached, 0: no better than the mean).

@@ -38,3 +38,7 @@ train:
     n_boot: 200
   probe:
     fold_draws: 3
+sim_check:
+  tolerances:
+    clock_offset_s: 0.05        # a 1 fps drone at scale 16 times the marker less finely than the
+                                # default's (up to 26 ms there against its 30 ms)

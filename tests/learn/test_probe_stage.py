@@ -12,11 +12,14 @@ import pytest
 from uavterrain.core.contracts import METRICS, VIEWS
 from uavterrain.learn.probe import (
     FEATURES,
+    STATISTICS_AND_TERRAIN,
+    ProbeError,
     patch_statistics,
     poi_statistics,
     probe_fold_draws_by_view,
     probe_on_folds,
     probe_over_fold_draws,
+    share_beating,
 )
 
 PROBES = ("statistics", "statistics + terrain", "terrain only")
@@ -140,7 +143,7 @@ def draws_case(rng: np.random.Generator, n: int = 36,
 def test_probe_fold_draws_by_view_rows_and_recognition() -> None:
     stats, pois, labels, draws = draws_case(np.random.default_rng(4))
     table = probe_fold_draws_by_view(stats, pois, labels, draws)
-    inputs = {"statistics", "terrain (true)", "statistics -> terrain"}
+    inputs = {"statistics", "terrain (true)", "statistics -> terrain", STATISTICS_AND_TERRAIN}
     assert set(table["view"]) == set(VIEWS)
     assert set(table["input"]) == inputs
     assert len(table) == len(VIEWS) * len(draws) * len(inputs) * len(METRICS)
@@ -159,10 +162,37 @@ def test_probe_fold_draws_by_view_aligns_statistics_to_the_pois() -> None:
                                      draws)
     for view in VIEWS:
         features = stats[view].to_numpy()
+        terrain = pd.get_dummies(pois["terrain"]).to_numpy(np.float64)
         direct = probe_over_fold_draws(
-            {"statistics": features,
-             "terrain (true)": pd.get_dummies(pois["terrain"]).to_numpy(np.float64)},
+            {"statistics": features, "terrain (true)": terrain,
+             STATISTICS_AND_TERRAIN: np.column_stack([features, terrain])},
             labels, draws, recognise={"statistics": features},
             terrains=pois["terrain"].to_numpy())
         got = table[table["view"] == view].drop(columns="view").reset_index(drop=True)
         pd.testing.assert_frame_equal(got, direct, check_exact=False, rtol=1e-9)
+
+
+def test_statistics_beside_the_terrain_beat_it_only_when_they_carry_the_label() -> None:
+    """Labels = terrain offset + 0.5 x one UGV statistic + noise: beside the true terrain, the
+    UGV statistics beat the terrain alone in every draw; the UAV ones (terrain + noise only)
+    carry nothing beyond the terrain, and a ridge on 12 noise columns loses to it in most draws
+    (120 POIs, 4 folds, 20 draws)."""
+    rng = np.random.default_rng(8)
+    n = 120
+    ids = [f"p{i:03d}" for i in range(n)]
+    terrain = np.where(np.arange(n) % 2 == 0, "gravel", "mossy")
+    stats = {view: pd.DataFrame(rng.normal(0, 1, (n, len(FEATURES))), index=ids,
+                                columns=list(FEATURES)) for view in VIEWS}
+    offset = np.where(terrain == "gravel", 0.3, 0.7)
+    labels = pd.DataFrame({m: offset + 0.5 * stats["ugv"]["grad_mean"].to_numpy()
+                           + 0.1 * rng.normal(0, 1, n) for m in METRICS},
+                          index=pd.Index(ids, name="poi_id"))
+    pois = pd.DataFrame({"poi_id": ids, "terrain": terrain})
+    draws = [[list(rng.permutation(ids)[k::4]) for k in range(4)] for _ in range(20)]
+    table = probe_fold_draws_by_view(stats, pois, labels, draws)
+    share = share_beating(table, STATISTICS_AND_TERRAIN, "terrain (true)")
+    assert (share.xs("ugv", level="view") == 1.0).all()
+    # noise columns win a draw now and then (30-40 % here), far from the 18-of-20 criterion
+    assert (share.xs("uav", level="view") <= 0.5).all()
+    with pytest.raises(ProbeError, match="no probe rows"):
+        share_beating(table, "pixels", "terrain (true)")

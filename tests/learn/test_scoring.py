@@ -184,5 +184,5 @@ def test_unpaired_predictions_are_refused() -> None:
     predictions = predictions.drop(index=predictions.index[(predictions["view"] == "uav")][:2])
     with pytest.raises(ScoringError, match="2 POIs are scored from one view only"):
         paired_errors(predictions, "whole", "random", "m_z")
-    with pytest.raises(ScoringError, match="lacks the columns"):
+    with pytest.raises(ScoringError, match="lacks columns"):
         score_folds(predictions.drop(columns="constant"))

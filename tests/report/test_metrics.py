@@ -95,7 +95,9 @@ def hand_draws() -> dict[str, Any]:
         {"input": i, "metric": m, "view": v, "draws": 4, "median": 0.9, "p10": 0.8,
          "p90": 1.1, "share_below_1": 0.75}
         for i in share.index for v in VIEWS for m in METRICS])
-    return fold_draw_metrics(4, share, recognition, summary)
+    beyond = pd.Series({(v, m): 0.1 * k for k, (v, m) in
+                        enumerate((v, m) for v in VIEWS for m in METRICS)})
+    return fold_draw_metrics(4, share, recognition, summary, beyond)
 
 
 def hand_document() -> dict[str, Any]:
@@ -189,7 +191,9 @@ def test_error_decomposition_keys_are_split_view_metric() -> None:
 def test_fold_draws_block() -> None:
     block = hand_document()["fold_draws"]
     assert set(block) == {"draws", "share_all_six_below_constant",
-                          "recognition_accuracy_median", "cells"}
+                          "recognition_accuracy_median", "cells", "share_beyond_terrain"}
+    assert block["share_beyond_terrain"]["ugv/m_z"] == 0.0
+    assert block["share_beyond_terrain"][f"{VIEWS[-1]}/{METRICS[-1]}"] == pytest.approx(0.5)
     assert block["draws"] == 4
     assert block["share_all_six_below_constant"] == {
         "statistics": 0.25, "terrain (true)": 0.5, "statistics -> terrain": 0.0}

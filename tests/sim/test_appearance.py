@@ -127,7 +127,14 @@ def test_shadows_darken_the_ground_to_the_sky_light_alone() -> None:
     open_sky = lighting.sky_irradiance / np.pi             # a level cell, sky only
     sunny = (lighting.sun_irradiance * math.sin(math.radians(30.0))
              + lighting.sky_irradiance) / np.pi
-    assert row[(x < -0.15) & (x > -0.25)] == pytest.approx(open_sky, rel=1e-4)
+    # in the shadow, d from the wall's foot, the wall also hides sky: towards it (azimuth φ from
+    # its normal) the horizon rises to atan(H cos φ / d) within the 0.3 m reach, of 8 azimuths
+    shade = (x < -0.15) & (x > -0.25)
+    d = -0.1 - x[shade]
+    towards = 1.0 / (1.0 + (0.12 / d) ** 2)
+    oblique = np.where(np.sqrt(2) * d <= 0.3, 1.0 / (1.0 + (0.12 / (np.sqrt(2) * d)) ** 2), 1.0)
+    sky_view = (towards + 2 * oblique + 5) / 8
+    assert row[shade] == pytest.approx(open_sky * sky_view, rel=0.03)
     assert row[x < -0.5] == pytest.approx(sunny, rel=1e-4)
     assert row[x > 0.5] == pytest.approx(sunny, rel=1e-4)
 

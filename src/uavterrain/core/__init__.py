@@ -9,6 +9,7 @@ from uavterrain.core.atomic import (
 from uavterrain.core.contracts import (
     METRICS,
     VIEWS,
+    require_columns,
 )
 from uavterrain.core.errors import (
     CoreError,
@@ -158,6 +159,7 @@ __all__ = [
     "read_number",
     "read_value",
     "read_yaml_mapping",
+    "require_columns",
     "require_current_or_recompute",
     "require_keys",
     "reset_params",

@@ -39,7 +39,7 @@ import numpy as np
 import pandas as pd
 from scipy import signal
 
-from uavterrain.core.contracts import METRICS
+from uavterrain.core.contracts import METRICS, require_columns
 from uavterrain.core.params import ParamsError, read_choice, read_number, require_keys
 from uavterrain.core.robot import RobotConfig
 from uavterrain.dataset.errors import DatasetError
@@ -309,11 +309,6 @@ def smooth_runs(values: np.ndarray, runs: np.ndarray, kernel: np.ndarray) -> np.
     return total / (weight[:, None] if values.ndim == 2 else weight)
 
 
-def _require(table: pd.DataFrame, columns: tuple[str, ...], what: str) -> None:
-    missing = [c for c in columns if c not in table.columns]
-    if missing:
-        raise LabelError(f"{what} lacks columns {missing} (has {list(table.columns)})")
-
 
 def compute_session_labels(pois: pd.DataFrame, imu: pd.DataFrame, battery: pd.DataFrame,
                            config: LabelConfig, session: str = "?"
@@ -325,8 +320,8 @@ def compute_session_labels(pois: pd.DataFrame, imu: pd.DataFrame, battery: pd.Da
     outside_recording, imu_gap, imu_nan, battery_gap, battery_nan; a POI gets the first.
     A window that passes them but holds fewer IMU samples than one Welch segment is ``imu_short``.
     """
-    _require(imu, IMU_COLUMNS, f"session {session}: imu table")
-    _require(battery, BATTERY_COLUMNS, f"session {session}: battery table")
+    require_columns(imu, IMU_COLUMNS, f"session {session}: imu table", LabelError)
+    require_columns(battery, BATTERY_COLUMNS, f"session {session}: battery table", LabelError)
     half = config.window_s / 2
     t_poi = pois["t"].to_numpy(np.float64)
     start, end = t_poi - half, t_poi + half
@@ -382,7 +377,7 @@ def compute_labels(pois: pd.DataFrame, config: LabelConfig, read: TableReader | 
     :func:`uavterrain.ingest.bags.read_table` on ``data/interim``. Labels keep the order of
     ``pois``.
     """
-    _require(pois, POI_COLUMNS, "pois table")
+    require_columns(pois, POI_COLUMNS, "pois table", LabelError)
     if pois["poi_id"].duplicated().any():
         raise LabelError(f"pois table: poi_id not unique, e.g. "
                          f"{pois['poi_id'][pois['poi_id'].duplicated()].iloc[0]!r}")
@@ -426,7 +421,7 @@ def median_by_terrain(labels: pd.DataFrame, pois: pd.DataFrame, column: str = "t
 def write_labels(labels: pd.DataFrame, path: Path | str) -> Path:
     """Write ``labels`` to parquet all or nothing (a temporary sibling renamed into place)."""
     path = Path(path)
-    _require(labels, LABEL_COLUMNS, "labels")
+    require_columns(labels, LABEL_COLUMNS, "labels", LabelError)
     path.parent.mkdir(parents=True, exist_ok=True)
     table = labels[list(LABEL_COLUMNS)].copy()
     table.attrs["units"] = {**UNITS, **{f"{m}_raw": u for m, u in UNITS.items()}}

@@ -71,6 +71,7 @@ from uavterrain.learn.precision import (
 )
 from uavterrain.learn.probe import (
     FEATURES,
+    STATISTICS_AND_TERRAIN,
     ProbeError,
     one_hot,
     patch_statistics,
@@ -82,6 +83,7 @@ from uavterrain.learn.probe import (
     recognise_terrain,
     ridge_rmse,
     share_all_below,
+    share_beating,
     summarise_fold_draws,
 )
 from uavterrain.learn.scoring import (
@@ -149,6 +151,7 @@ __all__ = [
     "REQUESTED_PRECISIONS",
     "SCHEDULES",
     "SPLITS",
+    "STATISTICS_AND_TERRAIN",
     "ScoringError",
     "TerrainPredictor",
     "TrainingError",
@@ -204,6 +207,7 @@ __all__ = [
     "select_labels",
     "select_views",
     "share_all_below",
+    "share_beating",
     "spatial_blocks",
     "spatial_fold_draws",
     "spatial_folds",

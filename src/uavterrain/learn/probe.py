@@ -22,6 +22,9 @@ from uavterrain.learn.errors import LearnError
 
 FEATURES = ("r_mean", "g_mean", "b_mean", "r_std", "g_std", "b_std", "grad_mean", "grad_std",
             "laplace_mean", "p10", "p50", "p90")
+#: the fold-draw reader that sees the statistics and the true terrain: beats "terrain (true)"
+#: only where the images carry something of the label beyond the terrain's name
+STATISTICS_AND_TERRAIN = "statistics + terrain (true)"
 
 
 class ProbeError(LearnError, ValueError):
@@ -234,6 +237,24 @@ def share_all_below(table: pd.DataFrame, group: Sequence[str] = ("input",)) -> p
     return (worst < 1.0).groupby(level=list(range(len(group)))).mean()
 
 
+def share_beating(table: pd.DataFrame, reader: str, baseline: str,
+                  by: Sequence[str] = ("view", "metric")) -> pd.Series:
+    """Per ``by`` cell of :func:`probe_over_fold_draws` rows: the share of draws in which
+    ``reader``'s ratio to the constant is below ``baseline``'s (both scored on the same folds,
+    against the same constant, so the ratios compare as the RMSEs do).
+
+    >>> rows = pd.DataFrame({"view": "uav", "metric": "m_z", "draw": [0, 0, 1, 1],
+    ...                      "input": ["a", "b"] * 2, "ratio_to_constant": [0.9, 0.95, 0.9, 0.8]})
+    >>> float(share_beating(rows, "a", "b").iloc[0])
+    0.5
+    """
+    wide = table.pivot_table(index=[*by, "draw"], columns="input", values="ratio_to_constant")
+    missing = [name for name in (reader, baseline) if name not in wide.columns]
+    if missing:
+        raise ProbeError(f"no probe rows for {missing}; inputs: {list(wide.columns)}")
+    return (wide[reader] < wide[baseline]).groupby(level=list(range(len(by)))).mean()
+
+
 def poi_statistics(index: pd.DataFrame, arrays: Mapping[str, np.ndarray],
                    ugv_max_distance_m: float, views_per_poi: int = 3) -> dict[str, pd.DataFrame]:
     """Per view, the :data:`FEATURES` of each POI: the mean over its first ``views_per_poi``
@@ -284,12 +305,15 @@ def probe_fold_draws_by_view(stats: Mapping[str, pd.DataFrame], pois: pd.DataFra
                              draws: Sequence[Sequence[Sequence[str]]]) -> pd.DataFrame:
     """:func:`probe_over_fold_draws` for each view's :func:`poi_statistics` on the paired
     ``pois`` (``poi_id``, ``terrain``): the ridge probe on the statistics, the terrain recognised
-    from them, and the true terrain; column ``view`` added."""
+    from them, the true terrain, and the statistics beside the true terrain (what the images
+    carry beyond the terrain's name); column ``view`` added."""
     paired = pois["poi_id"].tolist()
     true_terrain = one_hot(pois["terrain"])
     return pd.concat([
         probe_over_fold_draws({"statistics": stats[view].loc[paired].to_numpy(),
-                               "terrain (true)": true_terrain},
+                               "terrain (true)": true_terrain,
+                               STATISTICS_AND_TERRAIN: np.column_stack(
+                                   [stats[view].loc[paired].to_numpy(), true_terrain])},
                               labels.loc[paired], draws,
                               recognise={"statistics": stats[view].loc[paired].to_numpy()},
                               terrains=pois["terrain"].to_numpy()).assign(view=view)

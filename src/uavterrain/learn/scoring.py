@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from uavterrain.core.contracts import METRICS, VIEWS
+from uavterrain.core.contracts import METRICS, VIEWS, require_columns
 from uavterrain.learn.errors import LearnError
 
 CELL = ["experiment", "split", "view", "metric"]
@@ -22,11 +22,6 @@ CELL = ["experiment", "split", "view", "metric"]
 class ScoringError(LearnError, ValueError):
     """Predictions are missing columns or cannot be paired."""
 
-
-def _require(table: pd.DataFrame, columns: Sequence[str], what: str) -> None:
-    lacking = [c for c in columns if c not in table.columns]
-    if lacking:
-        raise ScoringError(f"{what} lacks the columns {lacking}")
 
 
 def rmse(error: np.ndarray) -> float:
@@ -45,7 +40,8 @@ def score_folds(predictions: pd.DataFrame) -> pd.DataFrame:
     """One row per (experiment, split, view, metric, fold): ``n``, ``rmse`` of the predictor,
     ``rmse_constant`` of the training-mean predictor and (when the column is there)
     ``rmse_terrain`` of the terrain-mean predictor, on the same held-out POIs."""
-    _require(predictions, CELL + ["fold", "label", "prediction", "constant"], "predictions")
+    require_columns(predictions, CELL + ["fold", "label", "prediction", "constant"],
+                    "predictions", ScoringError)
     label = predictions["label"]
     err = predictions.assign(se=(predictions["prediction"] - label) ** 2,
                              se_constant=(predictions["constant"] - label) ** 2)
@@ -63,7 +59,8 @@ def score_folds(predictions: pd.DataFrame) -> pd.DataFrame:
 
 def summarise_folds(fold_scores: pd.DataFrame) -> pd.DataFrame:
     """Mean and sample standard deviation (ddof = 1) over folds of both RMSEs, per cell."""
-    _require(fold_scores, CELL + ["fold", "n", "rmse", "rmse_constant"], "fold scores")
+    require_columns(fold_scores, CELL + ["fold", "n", "rmse", "rmse_constant"],
+                    "fold scores", ScoringError)
     grouped = fold_scores.groupby(CELL, sort=True)
     table = grouped.agg(folds=("fold", "nunique"), n=("n", "sum"),
                         rmse_mean=("rmse", "mean"), rmse_std=("rmse", "std"),
@@ -101,7 +98,8 @@ def error_decomposition(predictions: pd.DataFrame) -> pd.DataFrame:
     >>> float(row.var_prediction), float(row.covariance), float(row.excess)
     (0.0, 0.0, -0.25)
     """
-    _require(predictions, CELL + ["fold", "label", "prediction", "constant"], "predictions")
+    require_columns(predictions, CELL + ["fold", "label", "prediction", "constant"],
+                    "predictions", ScoringError)
     keys = CELL + ["fold"]
 
     def moments(rows: pd.DataFrame) -> pd.Series:
@@ -130,7 +128,7 @@ def error_decomposition(predictions: pd.DataFrame) -> pd.DataFrame:
 def view_improvement(summary: pd.DataFrame, column: str = "rmse_mean") -> pd.DataFrame:
     """``(UGV − UAV) / UGV`` of ``column`` per (experiment, split, metric): positive when the
     aerial view has the lower error (the paper's "% better")."""
-    _require(summary, CELL + [column], "summary")
+    require_columns(summary, CELL + [column], "summary", ScoringError)
     wide = summary.pivot_table(index=["experiment", "split", "metric"], columns="view",
                                values=column)
     if not {"ugv", "uav"} <= set(wide.columns):
@@ -147,7 +145,8 @@ def subset_decomposition(predictions: pd.DataFrame, experiment: str = "whole") -
     normalisation), so the pooled RMSE always lies between the smallest and the largest subset
     RMSE; ``pooled_check`` recomputes it from the subsets.
     """
-    _require(predictions, CELL + ["terrain", "label", "prediction"], "predictions")
+    require_columns(predictions, CELL + ["terrain", "label", "prediction"],
+                    "predictions", ScoringError)
     rows = predictions[predictions["experiment"] == experiment]
     if rows.empty:
         raise ScoringError(f"no predictions of the experiment {experiment!r}")
@@ -165,7 +164,7 @@ def subset_decomposition(predictions: pd.DataFrame, experiment: str = "whole") -
 
 def spatial_blocks(pois: pd.DataFrame, block_m: float) -> pd.Series:
     """Block label per POI id: the session and the ``block_m`` grid cell of its position."""
-    _require(pois, ["poi_id", "session", "x", "y"], "pois")
+    require_columns(pois, ["poi_id", "session", "x", "y"], "pois", ScoringError)
     if not block_m > 0:
         raise ScoringError(f"block_m must be > 0, got {block_m!r}")
     cx = np.floor(pois["x"].to_numpy() / block_m).astype(np.int64)
@@ -195,7 +194,7 @@ def constant_errors(predictions: pd.DataFrame, experiment: str, split: str, metr
     """Squared errors per held-out POI of the training-mean predictor and of the network of one
     view: columns ``constant``, ``network``, index poi_id (for :func:`block_bootstrap_improvement`
     with ``columns=("constant", "network")``: the network's skill over the mean)."""
-    _require(predictions, ["constant"], "predictions")
+    require_columns(predictions, ["constant"], "predictions", ScoringError)
     rows = predictions[(predictions["experiment"] == experiment) & (predictions["split"] == split)
                        & (predictions["metric"] == metric) & (predictions["view"] == view)]
     if rows.empty:
@@ -220,7 +219,7 @@ def block_bootstrap_improvement(errors: pd.DataFrame, blocks: pd.Series, n_boot:
     resamples in which the candidate is not better (a one-sided bootstrap p-value).
     """
     reference, candidate = columns
-    _require(errors, list(columns), "errors")
+    require_columns(errors, list(columns), "errors", ScoringError)
     if n_boot < 100:
         raise ScoringError(f"n_boot must be ≥ 100, got {n_boot}")
     missing = errors.index.difference(blocks.index)

@@ -10,6 +10,7 @@ import pandas as pd
 
 from uavterrain.core.contracts import METRICS, VIEWS
 from uavterrain.core.plotting import VIEW_COLORS
+from uavterrain.learn.probe import STATISTICS_AND_TERRAIN
 
 METRIC_LABELS = {"m_z": "$M_z$", "m_omega": "$M_\\omega$", "m_p": "$M_p$"}
 
@@ -19,7 +20,7 @@ def plot_fold_draws(over_draws: pd.DataFrame, network: pd.DataFrame) -> plt.Figu
     the networks (draw 0 only) beside them. ``network``: the spatial Whole cells (``view``,
     ``metric``, ``ratio_to_constant``)."""
     fig, axes = plt.subplots(1, len(METRICS), figsize=(7.2, 2.6))
-    readers = ["statistics", "statistics -> terrain", "terrain (true)"]
+    readers = ["statistics", "statistics -> terrain", "terrain (true)", STATISTICS_AND_TERRAIN]
     for ax, metric in zip(axes, METRICS):
         for i, reader in enumerate(readers):
             for j, view in enumerate(VIEWS):
@@ -31,11 +32,12 @@ def plot_fold_draws(over_draws: pd.DataFrame, network: pd.DataFrame) -> plt.Figu
                         label=view.upper() if (i, metric) == (0, METRICS[0]) else None)
         for j, view in enumerate(VIEWS):
             cell = network[(network["metric"] == metric) & (network["view"] == view)]
-            ax.plot(3 + (j - 0.5) * 0.3, float(cell["ratio_to_constant"].iloc[0]), "*", ms=7,
-                    color=VIEW_COLORS[view])
+            ax.plot(len(readers) + (j - 0.5) * 0.3, float(cell["ratio_to_constant"].iloc[0]), "*",
+                    ms=7, color=VIEW_COLORS[view])
         ax.axhline(1.0, color="0.3", lw=0.8, ls="--")
-        ax.set_xticks(range(4), ["probe", "recognised\nterrain", "true\nterrain",
-                                 "ResNet18\n(draw 0)"], fontsize=7)
+        ax.set_xticks(range(len(readers) + 1), ["probe", "recognised\nterrain", "true\nterrain",
+                                                "probe +\ntrue terrain", "ResNet18\n(draw 0)"],
+                      fontsize=6)
         ax.set_title(METRIC_LABELS[metric], fontsize=9)
     axes[0].set_ylabel("RMSE / constant's (spatial, Whole)")
     axes[0].legend(fontsize=7)

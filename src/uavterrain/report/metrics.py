@@ -74,9 +74,17 @@ def training_metrics(summary: pd.DataFrame, improvements: pd.DataFrame,
 
 
 def fold_draw_metrics(draws: int, criterion_share: pd.Series, recognition: pd.DataFrame,
-                      draw_summary: pd.DataFrame) -> dict[str, Any]:
-    """The ``fold_draws`` block: the probes over ``draws`` spatial partitions."""
-    return {
+                      draw_summary: pd.DataFrame, beyond_terrain: pd.Series | None = None,
+                      ) -> dict[str, Any]:
+    """The ``fold_draws`` block: the probes over ``draws`` spatial partitions.
+
+    ``beyond_terrain``: per (view, metric), the share of draws in which the statistics beside the
+    true terrain beat the true terrain alone (:func:`uavterrain.learn.probe.share_beating`);
+    written as ``share_beyond_terrain`` when given.
+    """
+    extra = {} if beyond_terrain is None else {"share_beyond_terrain": {
+        f"{view}/{metric}": float(v) for (view, metric), v in beyond_terrain.items()}}
+    return {**extra,
         "draws": int(draws),
         "share_all_six_below_constant": {name: float(v) for name, v in criterion_share.items()},
         "recognition_accuracy_median": {view: float(r["median"])

@@ -153,6 +153,7 @@ def findings(root: Path) -> dict[str, Any]:
     """Numbers reported against truth without a tolerance: patch geometry and the oracle floor."""
     from uavterrain.simcheck.oracle import compute_oracle_floor, read_patch_features
     from uavterrain.simcheck.patch_geometry import patch_geometry_report
+    from uavterrain.simcheck.places import places_summary
     from uavterrain.simcheck.relief import relief_visibility
 
     out: dict[str, Any] = {}
@@ -165,6 +166,9 @@ def findings(root: Path) -> dict[str, Any]:
         pois = pd.read_parquet(root / "data" / "pois.parquet")
         labels = pd.read_parquet(root / "data" / "labels.parquet")
         pois = pois[pois.poi_id.isin(labels.poi_id)]
+        # repeatable places or luck: needs no truth, only where the POIs lie and what they felt
+        out["places"] = {metric: places_summary(pois, labels, metric=metric)
+                         for metric in ("m_z", "m_omega")}
         truth = root / "data" / "sim_truth"
         floor = compute_oracle_floor(read_patch_features(truth, pois), labels, pois)
         out["oracle_floor"] = floor.round(4).to_dict(orient="records")

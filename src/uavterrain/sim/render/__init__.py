@@ -80,6 +80,8 @@ from uavterrain.sim.render.renderer import (
     GEOMETRY_LAYERS,
     ROBOT_SIZE_M,
     SHADOW_REACH_M,
+    SKY_VIEW_DIRECTIONS,
+    SKY_VIEW_REACH_M,
     Box,
     HitKind,
     Hits,
@@ -93,6 +95,7 @@ from uavterrain.sim.render.renderer import (
     render,
     render_hits,
     robot_box,
+    sky_view_factor,
     sun_visibility,
 )
 from uavterrain.sim.render.solar import (
@@ -146,6 +149,8 @@ __all__ = [
     "SAME_POINT_M",
     "SHADOW_REACH_M",
     "SKY",
+    "SKY_VIEW_DIRECTIONS",
+    "SKY_VIEW_REACH_M",
     "Scene",
     "SensorModel",
     "SolarError",
@@ -185,6 +190,7 @@ __all__ = [
     "sample_visibility",
     "shade_box",
     "shade_leaf",
+    "sky_view_factor",
     "sun_direction_enu",
     "sun_visibility",
     "trace_ray",

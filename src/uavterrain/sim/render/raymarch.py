@@ -592,3 +592,38 @@ def render_image(M, o, stride, seed, max_sub, height, ctop, leafp, lad, canopy_a
             out_rgb[row, col, 0] = cr
             out_rgb[row, col, 1] = cg
             out_rgb[row, col, 2] = cb
+
+
+@njit(cache=True, parallel=True)
+def horizon_cos2(height, slope_x, slope_y, offsets_i, offsets_j, inv_run, direction_of, out):
+    """Mean over azimuths of cos² of each cell's horizon elevation (see ``sky_view_factor``).
+
+    ``offsets_i``/``offsets_j`` (K,) int: the cells marched, ``inv_run`` (K,) float32 one over
+    their distance, each tagged with its azimuth in ``direction_of`` (K,) int in [0, D); heights
+    and slopes in cell units. The rise of a cell is measured above the plane of
+    ``slope_x``/``slope_y`` (per cell, rise over run in cell units) through the cell.
+    """
+    rows, cols = height.shape
+    directions = direction_of.max() + 1
+    for i in prange(rows):
+        tan_h = np.zeros(directions, np.float32)
+        for j in range(cols):
+            tan_h[:] = 0.0
+            z0 = height[i, j]
+            sx = slope_x[i, j]
+            sy = slope_y[i, j]
+            for k in range(offsets_i.shape[0]):
+                ii = i + offsets_i[k]
+                jj = j + offsets_j[k]
+                if ii < 0 or ii >= rows or jj < 0 or jj >= cols:
+                    continue
+                di = offsets_i[k]
+                dj = offsets_j[k]
+                t = (height[ii, jj] - z0 - sx * dj - sy * di) * inv_run[k]
+                d = direction_of[k]
+                if t > tan_h[d]:
+                    tan_h[d] = t
+            total = 0.0
+            for d in range(directions):
+                total += 1.0 / (1.0 + tan_h[d] * tan_h[d])
+            out[i, j] = total / directions

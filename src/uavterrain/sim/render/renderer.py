@@ -213,11 +213,62 @@ def sun_visibility(height_m: np.ndarray, resolution_m: float, sun: np.ndarray,
     return lit
 
 
+#: how far the sky-view factor looks for a horizon (m): the gaps between stones, a rut's walls,
+#: a rock's flank; beyond it the ground is taken as open
+SKY_VIEW_REACH_M = 0.3
+#: slopes over this scale (m) and longer are the ground's grade, not an occluder: a stone or a
+#: rut wall blurred over it leaves a negligible tilt
+SKY_VIEW_GRADE_M = 1.0
+#: azimuths the horizon is searched along
+SKY_VIEW_DIRECTIONS = 8
+
+
+def sky_view_factor(height_m: np.ndarray, resolution_m: float,
+                    reach_m: float = SKY_VIEW_REACH_M,
+                    directions: int = SKY_VIEW_DIRECTIONS) -> np.ndarray:
+    """(H, W) float32 in (0, 1]: the share of a uniform sky's irradiance a ground cell receives
+    past the relief around it, relative to an open cell of the same tilt (ambient occlusion).
+
+    Along each of ``directions`` azimuths the horizon elevation ``h`` is the steepest rise
+    ``(z(d) − z(0)) / d`` to a cell at horizontal distance ``d ≤ reach_m``, above the ground's
+    slope over :data:`SKY_VIEW_GRADE_M` (a plain grade occludes nothing; the tilt's own share of
+    the sky is the caller's ``(1 + n_z) / 2``); a horizontal
+    Lambertian cell under a uniform sky whose horizon sits at ``h`` in every direction receives
+    ``cos² h`` of the open-sky irradiance, so the factor is the mean of ``cos² h`` over the
+    azimuths (``h ≥ 0``: a cell on a crest is open, not more than open). Each azimuth is marched
+    in half-cell steps to the nearest cells (a compiled kernel, ``raymarch.horizon_cos2``).
+
+    A cell at the centre of a round pit of radius a and depth D sees the rim at atan(D / a) all
+    around: its factor is a² / (a² + D²) (tests/sim/test_sky_view.py).
+    """
+    # heights in cells: the kernel's rises and runs then share one unit
+    h = np.ascontiguousarray(np.asarray(height_m, dtype=np.float32) / np.float32(resolution_m))
+    limit = reach_m / resolution_m
+    smooth = cv2.GaussianBlur(h, (0, 0), sigmaX=SKY_VIEW_GRADE_M / resolution_m,
+                              borderType=cv2.BORDER_REFLECT)
+    # the grade per cell step (rise over one cell), which the kernel subtracts
+    slope_y, slope_x = (np.ascontiguousarray(g, dtype=np.float32) for g in np.gradient(smooth))
+    offsets = []
+    for d, azimuth in enumerate(np.arange(directions) * (2 * np.pi / directions)):
+        marched = dict.fromkeys(
+            (int(round(step * np.sin(azimuth))), int(round(step * np.cos(azimuth))))
+            for step in np.arange(1.0, limit + 1e-9, 0.5))
+        offsets += [(di, dj, d) for di, dj in marched if (di, dj) != (0, 0)]
+    table = np.asarray(offsets, dtype=np.int64).reshape(-1, 3)
+    out = np.ones(h.shape, np.float32)
+    if len(table):
+        inv_run = (1.0 / np.hypot(table[:, 0], table[:, 1])).astype(np.float32)
+        rm.horizon_cos2(h, slope_x, slope_y, table[:, 0].copy(), table[:, 1].copy(), inv_run,
+                        table[:, 2].copy(), out)
+    return out
+
+
 def ground_irradiance(world: World, lighting: Lighting) -> np.ndarray:
     """(H, W) float32 irradiance over pi that lights each ground cell: the sun on the surface
     normal of ``height_m`` where no relief casts a shadow on it (:func:`sun_visibility`), plus
-    the sky, both dimmed by the canopy above (Beer-Lambert); the ground's radiance is its albedo
-    times this (linear, the units of :class:`Lighting`)."""
+    the sky past the relief around the cell (:func:`sky_view_factor`: gaps between stones and the
+    floors of ruts darken), both dimmed by the canopy above (Beer-Lambert); the ground's radiance
+    is its albedo times this (linear, the units of :class:`Lighting`)."""
     h = world.height_m.astype(np.float32)
     gy, gx = np.gradient(h, world.resolution_m)
     inv = 1.0 / np.sqrt(gx * gx + gy * gy + 1.0)
@@ -230,7 +281,8 @@ def ground_irradiance(world: World, lighting: Lighting) -> np.ndarray:
     cos_sun = np.clip(n[0] * s[0] + n[1] * s[1] + n[2] * s[2], 0.0, None)
     cos_sun *= sun_visibility(h, world.resolution_m, s)
     light = (lighting.sun_irradiance * cos_sun * t_sun
-             + lighting.sky_irradiance * 0.5 * (1.0 + n[2]) * t_sky) / np.pi
+             + lighting.sky_irradiance * 0.5 * (1.0 + n[2]) * t_sky
+             * sky_view_factor(h, world.resolution_m)) / np.pi
     return light.astype(np.float32)
 
 

@@ -54,6 +54,13 @@ from uavterrain.sim.world.roughness import (
     synthesize_iso8608,
     transect_psd,
 )
+from uavterrain.sim.world.ruggedness import (
+    RUGGEDNESS_SCALE_M,
+    RUGGEDNESS_SIGMA_LN,
+    RuggednessError,
+    ruggedness_field,
+    thin_objects,
+)
 from uavterrain.sim.world.surface import (
     HIDDEN_CORRELATION,
     HIDDEN_SPAN,
@@ -70,6 +77,7 @@ from uavterrain.sim.world.terrain import (
     SiteRecipe,
     TerrainError,
     build_site_world,
+    site_raster,
     site_summary,
 )
 from uavterrain.sim.world.trails import (
@@ -117,9 +125,12 @@ __all__ = [
     "PUDDLE_DEPTH_M",
     "ROAD_HALF_WIDTH_M",
     "ROUGHNESS_MIN_FREQUENCY",
+    "RUGGEDNESS_SCALE_M",
+    "RUGGEDNESS_SIGMA_LN",
     "Raster",
     "Region",
     "RoughnessError",
+    "RuggednessError",
     "SHRUB",
     "SITE_RECIPES",
     "SiteRecipe",
@@ -156,6 +167,8 @@ __all__ = [
     "quantile_threshold",
     "road_centreline_y",
     "roughness_layer",
+    "ruggedness_field",
+    "site_raster",
     "site_summary",
     "smooth_noise",
     "smooth_uniform",
@@ -165,6 +178,7 @@ __all__ = [
     "stamp_ridges",
     "stamp_rocks",
     "synthesize_iso8608",
+    "thin_objects",
     "topography_m",
     "trail_distance_m",
     "transect_psd",

@@ -35,7 +35,9 @@ class Texture:
 
     ``coarse``/``mid``/``grain``: std of the luminance factor at ~2 m, ~0.2 m and one-cell scale;
     ``fleck_fraction`` of the surface is covered by small flecks (pebbles, leaves, needles) of
-    ``fleck_rgb``, about 3–5 cm across.
+    ``fleck_rgb``, about 3–5 cm across. The mid and per-cell noise and the flecks are kept small
+    (a half, a quarter and 40 % of what a texture painter would use): painted at the scales a wheel
+    feels, they would hide the relief, whose shading and shadows carry the texture instead.
     """
 
     coarse: float
@@ -64,33 +66,33 @@ def _m(index: int, name: str, crr: tuple[float, float], rgb: tuple[float, float,
 #: every material, ``MATERIALS[i].index == i``
 MATERIALS: tuple[Material, ...] = (
     _m(0, "packed_gravel", (0.012, 0.020), (0.30, 0.28, 0.25), (0.25, 0.24, 0.22),
-       Texture(0.05, 0.07, 0.10, 0.08, (0.44, 0.42, 0.39), "fine compacted gravel, pale pebbles")),
+       Texture(0.05, 0.035, 0.025, 0.032, (0.44, 0.42, 0.39), "compacted fine gravel, pebbles")),
     _m(1, "loose_gravel", (0.040, 0.060), (0.27, 0.26, 0.24), (0.21, 0.20, 0.19),
-       Texture(0.06, 0.10, 0.20, 0.14, (0.11, 0.11, 0.11), "coarse loose stones, strong grain")),
+       Texture(0.06, 0.05, 0.05, 0.056, (0.11, 0.11, 0.11), "coarse loose stones, strong grain")),
     _m(2, "packed_trail", (0.040, 0.080), (0.20, 0.16, 0.11), (0.15, 0.11, 0.075),
-       Texture(0.08, 0.10, 0.08, 0.05, (0.23, 0.15, 0.08), "compacted brown soil, needles")),
+       Texture(0.08, 0.05, 0.02, 0.02, (0.23, 0.15, 0.08), "compacted brown soil, needles")),
     _m(3, "crushed_rock", (0.050, 0.080), (0.37, 0.36, 0.34), (0.30, 0.29, 0.28),
-       Texture(0.07, 0.09, 0.18, 0.10, (0.16, 0.16, 0.16), "angular light-grey crushed stone")),
+       Texture(0.07, 0.045, 0.045, 0.04, (0.16, 0.16, 0.16), "angular light-grey crushed stone")),
     _m(4, "moss", (0.070, 0.120), (0.10, 0.14, 0.04), (0.055, 0.105, 0.03),
-       Texture(0.10, 0.15, 0.10, 0.06, (0.03, 0.05, 0.02), "green moss cushions, dark hollows")),
+       Texture(0.1, 0.075, 0.025, 0.024, (0.03, 0.05, 0.02), "green moss cushions, dark hollows")),
     _m(5, "forest_floor", (0.070, 0.120), (0.15, 0.11, 0.06), (0.11, 0.08, 0.05),
-       Texture(0.08, 0.12, 0.15, 0.15, (0.26, 0.13, 0.05), "needle and leaf litter")),
+       Texture(0.08, 0.06, 0.037, 0.06, (0.26, 0.13, 0.05), "needle and leaf litter")),
     _m(6, "tall_grass", (0.080, 0.200), (0.15, 0.14, 0.08), (0.10, 0.11, 0.05),
-       Texture(0.08, 0.10, 0.12, 0.20, (0.06, 0.12, 0.04), "dead-grass thatch, green shoots")),
+       Texture(0.08, 0.05, 0.03, 0.08, (0.06, 0.12, 0.04), "dead-grass thatch, green shoots")),
     _m(7, "shrub", (0.080, 0.160), (0.11, 0.09, 0.055), (0.08, 0.07, 0.045),
-       Texture(0.08, 0.12, 0.12, 0.15, (0.18, 0.10, 0.05), "litter under shrubs")),
+       Texture(0.08, 0.06, 0.03, 0.06, (0.18, 0.10, 0.05), "litter under shrubs")),
     _m(8, "road", (0.013, 0.017), (0.29, 0.27, 0.24), (0.26, 0.25, 0.23),
-       Texture(0.04, 0.05, 0.08, 0.05, (0.40, 0.38, 0.35), "graded gravel road")),
+       Texture(0.04, 0.025, 0.02, 0.02, (0.40, 0.38, 0.35), "graded gravel road")),
     _m(9, "lawn", (0.045, 0.075), (0.09, 0.14, 0.05), (0.07, 0.12, 0.04),
-       Texture(0.06, 0.08, 0.10, 0.08, (0.13, 0.15, 0.06), "mown grass over soil")),
+       Texture(0.06, 0.04, 0.025, 0.032, (0.13, 0.15, 0.06), "mown grass over soil")),
     _m(10, "bare_soil", (0.040, 0.080), (0.18, 0.14, 0.09), (0.13, 0.10, 0.07),
-       Texture(0.08, 0.10, 0.10, 0.06, (0.24, 0.21, 0.17), "bare mineral soil, small stones")),
+       Texture(0.08, 0.05, 0.025, 0.024, (0.24, 0.21, 0.17), "bare mineral soil, small stones")),
     _m(11, "water", (0.100, 0.200), (0.025, 0.03, 0.035), (0.02, 0.025, 0.03),
-       Texture(0.02, 0.02, 0.02, 0.0, (0.02, 0.025, 0.03), "still muddy water (puddle)")),
+       Texture(0.02, 0.01, 0.005, 0.0, (0.02, 0.025, 0.03), "still muddy water (puddle)")),
     _m(12, "wood", (0.030, 0.050), (0.14, 0.10, 0.07), (0.10, 0.07, 0.05),
-       Texture(0.06, 0.10, 0.12, 0.05, (0.20, 0.22, 0.17), "bark of logs and roots, lichen")),
-    _m(13, "rock", (0.020, 0.040), (0.30, 0.29, 0.28), (0.24, 0.23, 0.22),
-       Texture(0.05, 0.08, 0.10, 0.06, (0.18, 0.20, 0.15), "grey boulder, lichen spots")),
+       Texture(0.06, 0.05, 0.03, 0.02, (0.20, 0.22, 0.17), "bark of logs and roots, lichen")),
+    _m(13, "rock", (0.020, 0.040), (0.38, 0.35, 0.33), (0.23, 0.23, 0.24),
+       Texture(0.05, 0.04, 0.025, 0.024, (0.18, 0.20, 0.15), "grey boulder, lichen spots")),
 )
 
 MATERIAL_INDEX: dict[str, int] = {m.name: m.index for m in MATERIALS}

@@ -239,8 +239,11 @@ def draw_ruts(raster: Raster, n_pairs: int, rng: np.random.Generator) -> pd.Data
 
 
 def carve_ruts(relief: np.ndarray, raster: Raster, ruts: pd.DataFrame,
-               rng: np.random.Generator) -> None:
-    """Lower ``relief`` (m) along the rut pairs: cos² grooves that wander and vary in depth."""
+               rng: np.random.Generator, depth_scale: np.ndarray | None = None) -> None:
+    """Lower ``relief`` (m) along the rut pairs: cos² grooves that wander and vary in depth.
+
+    ``depth_scale``: (H, W) factor on the groove depth per cell (the site's ruggedness), 1 if None.
+    """
     xs, ys = raster.axes()
     for r in ruts.itertuples(index=False):
         c, s = np.float32(np.cos(r.yaw_rad)), np.float32(np.sin(r.yaw_rad))
@@ -253,6 +256,8 @@ def carve_ruts(relief: np.ndarray, raster: Raster, ruts: pd.DataFrame,
         wander = 0.15 * np.sin(2 * np.pi * u / 11.0 + phase[0])
         depth = np.float32(-r.height_m) * (0.75 + 0.25 * np.sin(2 * np.pi * u / 4.3 + phase[1])
                                            * np.sin(2 * np.pi * u / 1.7 + phase[2]))
+        if depth_scale is not None:
+            depth = depth * depth_scale[band]
         cut = np.zeros_like(v)
         for offset in (-0.5 * r.length_m, 0.5 * r.length_m):
             d = np.abs(v - wander - np.float32(offset)) / np.float32(0.5 * r.width_m)

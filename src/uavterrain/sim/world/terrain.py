@@ -3,8 +3,11 @@
 A site's ground is topography (a plane of 1–4 % grade plus gentle undulation) + ISO 8608
 roughness whose class follows the material regions + discrete objects. Material regions come
 from smooth random fields thresholded to each region's area fraction, so every site is a mix of
-textures. Everything is drawn from the ``rng`` argument: the same generator state gives the same
-world, bit for bit.
+textures. A slow ruggedness field (:mod:`~uavterrain.sim.world.ruggedness`) scales the roughness
+and the object densities per cell, so rough ground comes in patches metres wide. Everything is
+drawn from the ``rng`` argument: the same generator state gives the same world, bit for bit. Each
+component draws from its own child stream of it, so changing how one is drawn (the ruggedness,
+say) leaves the draws of the others, and the appearance above all, as they were.
 """
 
 from __future__ import annotations
@@ -32,6 +35,12 @@ from uavterrain.sim.world.objects import (
 )
 from uavterrain.sim.world.random_fields import partition_regions, smooth_noise, smooth_uniform
 from uavterrain.sim.world.roughness import N0_CYCLE_PER_M, transect_psd
+from uavterrain.sim.world.ruggedness import (
+    RUGGEDNESS_SCALE_M,
+    RUGGEDNESS_SIGMA_LN,
+    ruggedness_field,
+    thin_objects,
+)
 from uavterrain.sim.world.surface import (
     crr_layer,
     hidden_factors,
@@ -50,7 +59,7 @@ from uavterrain.sim.world.vegetation import (
 from uavterrain.sim.world.world import World
 
 __all__ = ["SITE_RECIPES", "Region", "SiteRecipe", "TerrainError", "build_campus_world",
-           "build_site_world", "site_summary", "topography_m"]
+           "build_site_world", "site_raster", "site_summary", "topography_m"]
 
 
 class TerrainError(SimError, ValueError):
@@ -83,13 +92,15 @@ class SiteRecipe:
     hidden_stone_rate_per_m2: tuple[float, float] = (0.0, 0.0)   # under compliant regions
     lowpass_m: tuple[float, float] = (0.2, 0.4)           # compliant low-pass wavelength range
     canopy: dict[str, CanopyKind] = field(default_factory=dict)  # material -> vegetation
+    ruggedness_scale_m: float = RUGGEDNESS_SCALE_M        # blob size of the ruggedness field
+    ruggedness_sigma_ln: float = RUGGEDNESS_SIGMA_LN      # its log-std (0: homogeneous ground)
 
 
 SITE_RECIPES: dict[str, SiteRecipe] = {
     "quarry": SiteRecipe(
-        (Region("crushed_rock", 0.6, 640e-6, scale_m=6.0), Region("loose_gravel", 0.3, 400e-6),
+        (Region("crushed_rock", 0.6, 1024e-6, scale_m=6.0), Region("loose_gravel", 0.3, 640e-6),
          Region("bare_soil", 0.1, 256e-6, scale_m=3.0)),
-        rock_rate_per_m2=(0.10, 0.25), rock_median_height_m=0.07, hole_rate_per_m2=0.02,
+        rock_rate_per_m2=(0.15, 0.35), rock_median_height_m=0.07, hole_rate_per_m2=0.02,
         rut_pairs=1),
     "trails": SiteRecipe(
         (Region("packed_trail", 0.0, 512e-6), Region("forest_floor", 0.8, 768e-6, True),
@@ -114,7 +125,8 @@ SITE_RECIPES: dict[str, SiteRecipe] = {
 }
 
 
-def _site_raster(config: WorldConfig) -> Raster:
+def site_raster(config: WorldConfig) -> Raster:
+    """The raster of a forest site: ``config.size_m`` square at ``config.resolution_m``, centred."""
     n = int(round(config.size_m / config.resolution_m)) + 1
     half = (n - 1) * config.resolution_m / 2
     return Raster((n, n), config.resolution_m, (-half, -half))
@@ -144,17 +156,23 @@ def _regions(recipe: SiteRecipe, raster: Raster, rng: np.random.Generator,
 
 def _stamp_objects(recipe: SiteRecipe, raster: Raster, material: np.ndarray, compliant: np.ndarray,
                    canopy_mask: np.ndarray, trails: pd.DataFrame, lines: list[np.ndarray],
-                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
+                   ruggedness: np.ndarray, rng: np.random.Generator,
+                   ) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
     """Draw the recipe's objects: ``(relief_m, hidden_relief_m, objects)``.
 
-    Rock and wood footprints overwrite ``material`` in place (a rock shows as rock).
+    Rocks, roots, hidden stones and holes are drawn at their rate times the largest
+    ``ruggedness`` and thinned to its local value; rut depth follows it. Logs do not: a fallen
+    tree lies where it fell. Rock and wood footprints overwrite ``material`` in place (a rock
+    shows as rock).
     """
     shape = raster.shape
+    peak = float(ruggedness.max())
     relief = np.zeros(shape, np.float32)
     hidden = np.zeros(shape, np.float32)
     parts = [trails]
-    rocks = draw_rocks(raster, rng.uniform(*recipe.rock_rate_per_m2), rng,
+    rocks = draw_rocks(raster, peak * rng.uniform(*recipe.rock_rate_per_m2), rng,
                        median_height_m=recipe.rock_median_height_m)
+    rocks = thin_objects(rocks, raster, ruggedness, rng)
     if len(rocks):
         rocks["under"] = np.where(canopy_mask[raster.cell_of(rocks.x, rocks.y)], "canopy", "none")
     rock_cover = np.zeros(shape, bool)
@@ -162,7 +180,9 @@ def _stamp_objects(recipe: SiteRecipe, raster: Raster, material: np.ndarray, com
     parts.append(rocks)
     wood_cover = np.zeros(shape, bool)
     if recipe.trail_coverage > 0:
-        roots = draw_roots(raster, trails, lines, rng.uniform(*recipe.root_rate_per_m), rng)
+        roots = draw_roots(raster, trails, lines, peak * rng.uniform(*recipe.root_rate_per_m),
+                           rng)
+        roots = thin_objects(roots, raster, ruggedness, rng)
         stamp_ridges(relief, raster, roots, wood_cover)
         parts.append(roots)
     if recipe.log_rate_per_m2 > 0:
@@ -171,20 +191,22 @@ def _stamp_objects(recipe: SiteRecipe, raster: Raster, material: np.ndarray, com
         stamp_ridges(relief, raster, logs, wood_cover)
         parts.append(logs)
     if recipe.hidden_stone_rate_per_m2[1] > 0:
-        stones = draw_rocks(raster, rng.uniform(*recipe.hidden_stone_rate_per_m2), rng,
+        stones = draw_rocks(raster, peak * rng.uniform(*recipe.hidden_stone_rate_per_m2), rng,
                             median_height_m=0.06, height_range_m=(0.02, 0.15),
                             width_range_m=(0.10, 0.40), within=compliant, kind="stone",
                             layer="hidden_relief_m", under="moss")
+        stones = thin_objects(stones, raster, ruggedness, rng)
         stamp_rocks(hidden, raster, stones)
         parts.append(stones)
     dips = np.zeros(shape, np.float32)
     if recipe.hole_rate_per_m2 > 0:
-        holes = draw_holes(raster, recipe.hole_rate_per_m2, rng)
+        holes = thin_objects(draw_holes(raster, peak * recipe.hole_rate_per_m2, rng), raster,
+                             ruggedness, rng)
         stamp_holes(dips, raster, holes)
         parts.append(holes)
     if recipe.rut_pairs:
         ruts = draw_ruts(raster, recipe.rut_pairs, rng)
-        carve_ruts(dips, raster, ruts, rng)
+        carve_ruts(dips, raster, ruts, rng, depth_scale=ruggedness)
         parts.append(ruts)
     material[rock_cover] = MATERIAL_INDEX["rock"]
     material[wood_cover] = MATERIAL_INDEX["wood"]
@@ -193,46 +215,57 @@ def _stamp_objects(recipe: SiteRecipe, raster: Raster, material: np.ndarray, com
     return relief + dips, hidden, objects
 
 
-def build_site_world(site: str, config: WorldConfig, rng: np.random.Generator) -> World:
+def build_site_world(site: str, config: WorldConfig, rng: np.random.Generator,
+                     ruggedness: np.ndarray | None = None) -> World:
     """Synthesise the world of forest ``site`` (one of ``FOREST_SITES``).
 
     A square of ``config.size_m`` (m) at ``config.resolution_m`` (m/cell), centred on the ENU
     origin. Layers are float32 (heights in m, LAD in m²/m³, albedo linear RGB 0..1); the objects
     frame lists rocks, roots, logs, holes, ruts, trails and hidden stones (:data:`OBJECT_COLUMNS`).
+    ``ruggedness``: an (H, W) field to use instead of the site's own draw (a control world, or a
+    test that the appearance does not read it).
     """
     if site not in SITE_RECIPES:
         raise TerrainError(f"unknown forest site {site!r}; known: {list(FOREST_SITES)}")
     recipe = SITE_RECIPES[site]
-    raster = _site_raster(config)
+    raster = site_raster(config)
     shape, res = raster.shape, raster.resolution_m
     seed = int(rng.integers(0, 2**31 - 1))
-    material, trails, lines = _regions(recipe, raster, rng)
+    regions_rng, rugged_rng, relief_rng, objects_rng, canopy_rng, look_rng, hidden_rng = \
+        rng.spawn(7)
+    material, trails, lines = _regions(recipe, raster, regions_rng)
+    if ruggedness is None:
+        ruggedness = ruggedness_field(shape, res, rugged_rng, recipe.ruggedness_scale_m,
+                                      recipe.ruggedness_sigma_ln)
+    elif np.shape(ruggedness) != shape or not np.all(np.asarray(ruggedness) > 0):
+        raise TerrainError(f"{site}: ruggedness must be a positive field of shape {shape}")
 
     gd = np.zeros(len(MATERIALS), np.float32)
     soft = np.zeros(len(MATERIALS), bool)
     for r in recipe.regions:
         gd[MATERIAL_INDEX[r.material]], soft[MATERIAL_INDEX[r.material]] = r.gd_n0_m3, r.compliant
-    lowpass = rng.uniform(*recipe.lowpass_m)
-    height = topography_m(raster, rng) + roughness_layer(shape, res, gd[material], soft[material],
-                                                         lowpass, rng)
+    lowpass = relief_rng.uniform(*recipe.lowpass_m)
+    height = topography_m(raster, relief_rng) + roughness_layer(
+        shape, res, gd[material] * ruggedness, soft[material], lowpass, relief_rng)
     # vegetation grows over rocks and roots: its regions are fixed before objects take cells
     canopy_regions = [(kind, material == MATERIAL_INDEX[m]) for m, kind in recipe.canopy.items()]
     canopy_mask = np.zeros(shape, bool)
     for _, mask in canopy_regions:
         canopy_mask |= mask
     relief, hidden, objects = _stamp_objects(recipe, raster, material, soft[material],
-                                             canopy_mask, trails, lines, rng)
+                                             canopy_mask, trails, lines,
+                                             np.asarray(ruggedness, np.float32), objects_rng)
     height += relief
-    canopy_height, lad, canopy_albedo = grow_canopy(shape, res, canopy_regions, rng)
-    variant = smooth_uniform(shape, res, 1.5, rng)
-    crr_factor, damping = hidden_factors(shape, res, rng)
+    canopy_height, lad, canopy_albedo = grow_canopy(shape, res, canopy_regions, canopy_rng)
+    variant = smooth_uniform(shape, res, 1.5, look_rng)
+    crr_factor, damping = hidden_factors(shape, res, hidden_rng)
     return World(site=site, resolution_m=res, origin_xy_m=raster.origin_xy_m,
                  height_m=height.astype(np.float32), hidden_relief_m=hidden, material=material,
                  crr=crr_layer(material, variant, crr_factor),
                  damping_scale=damping.astype(np.float32),
                  canopy_height_m=canopy_height, leaf_area_density=lad,
-                 albedo=paint_ground(material, variant, res, rng), canopy_albedo=canopy_albedo,
-                 objects=objects, seed=seed)
+                 albedo=paint_ground(material, variant, res, look_rng),
+                 canopy_albedo=canopy_albedo, objects=objects, seed=seed)
 
 
 def site_summary(world: World) -> dict:
