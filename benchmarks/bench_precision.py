@@ -21,31 +21,16 @@ import os
 
 import numpy as np
 import torch
-from torch import nn
 
 from uavterrain.learn.model import TerrainPredictor
 from uavterrain.learn.precision import ISA_VARIABLES, choose_precision
-from uavterrain.learn.training import PRECISIONS, autocast, to_device
+from uavterrain.learn.training import PRECISIONS
 
+from bench_training import bare_epoch
 from timing import median_time
 
 #: auto's pick may be this much slower than the faster precision and still count as right
 TOLERANCE = 0.9
-
-
-def train_steps(model: nn.Module, optimizer: torch.optim.Optimizer, images: torch.Tensor,
-                targets: torch.Tensor, steps: int, device: torch.device, precision: str) -> None:
-    """``steps`` optimiser steps on one batch, as :func:`run_epoch` takes them."""
-    model.train()
-    loss_fn = nn.MSELoss()
-    for _ in range(steps):
-        x = to_device(images, device, precision)
-        with autocast(device, precision):
-            out = model(x)
-        loss = loss_fn(out.float(), targets)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
 
 
 def main() -> None:
@@ -65,7 +50,7 @@ def main() -> None:
     targets = torch.rand(args.batch, 3)
 
     def step(precision: str, steps: int) -> None:
-        train_steps(models[precision], optimizers[precision], images, targets, steps, device,
+        bare_epoch(models[precision], optimizers[precision], images, targets, steps, device,
                     precision)
 
     for precision in PRECISIONS:

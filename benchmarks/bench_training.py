@@ -53,6 +53,8 @@ def data_store():
 
 def bare_epoch(model: nn.Module, optimizer, images: torch.Tensor, targets: torch.Tensor,
                batches: int, device: torch.device, precision: str) -> None:
+    """``batches`` optimiser steps on one batch, as :func:`run_epoch` takes them, without the
+    loader: the network's own cost."""
     model.train()
     loss_fn = nn.MSELoss()
     for _ in range(batches):
