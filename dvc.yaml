@@ -194,6 +194,7 @@ stages:
       - src/uavterrain/simcheck
     params:
       - sim_check
+      - sim.drone.altitude_m
     outs:
       - reports/99_sim_check.ipynb
       - reports/99_sim_check.html

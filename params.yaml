@@ -8,6 +8,8 @@ sim:
   world:
     size_m: 44.0                # each forest site is a square this wide
     resolution_m: 0.015         # raster cell; finer than the drone GSD at scale 4 (14.6 mm)
+    relief: true                # false: the honesty control (scripts/honesty_control.py): the
+                                # cameras film each world without relief, the IMU feels it whole
   drive:
     speed_mps: 1.5              # commanded speed (paper Sec. III-A)
     straight_s: 90.0            # straight driving per site

@@ -292,6 +292,17 @@ intervals, skill = scoring.bootstrap_whole_row(result.predictions, blocks, confi
 display(intervals.round(4))
 
 # %% [markdown]
+# The same paired interval on each terrain row (the recalibrated rows of Table I), from its own
+# stream of draws: the paper's vegetation question is the Vegetation row's.
+
+# %%
+row_intervals = scoring.bootstrap_terrain_rows(result.predictions, blocks, config.splits,
+                                               boot["n_boot"],
+                                               np.random.default_rng((boot["seed"], 1)),
+                                               boot["level"])
+display(row_intervals.round(4))
+
+# %% [markdown]
 # ## Does either view beat the mean? The same interval against the constant
 # The question the spatial split exists to ask, with its uncertainty: per view, the skill
 # $(\mathrm{RMSE_{const}} - \mathrm{RMSE_{net}}) / \mathrm{RMSE_{const}}$ of the Whole row over the
@@ -344,7 +355,8 @@ document = metrics.training_metrics(
     metrics.fold_draw_metrics(len(draws), criterion_share, recognition, draw_summary,
                               beyond_terrain),
     {"seconds": elapsed, "images": images, "device": device.type,
-     "precision": result.precision, "precision_reason": result.precision_reason})
+     "precision": result.precision, "precision_reason": result.precision_reason},
+    row_intervals)
 if recompute:
     metrics.write_metrics(document, paths.results_dir() / "cv" / "metrics.json")
 for split, cells_of_split in whole.groupby("split"):

@@ -127,6 +127,19 @@ for metric, summary in found.get("places", {}).items():
     display(pd.DataFrame(summary["sites"]).T)
 
 # %% [markdown]
+# ## Can a camera see the rocks under the grass?
+# The paper expects the drone to win on vegetation because it looks down through the canopy. What
+# the geometry alone predicts (`uavterrain.simcheck.visibility`): the Beer–Lambert gap
+# probability to the top of each rock under the canopy, from the drone straight above and from
+# the ground camera at its mount height by horizontal distance (m), with the site's clumping
+# index. Not whether a visible rock is recognised: that is the Vegetation row of Table I.
+
+# %%
+pd.DataFrame([{**{k: v for k, v in row.items() if k != "ground"},
+               **{f"ground {float(d):g} m": p for d, p in row["ground"].items()}}
+              for row in found.get("rocks_under_canopy", [])])
+
+# %% [markdown]
 # The trained predictor (`06_training`, Whole row, both views and split modes) beside that floor
 # and its own constant predictor; `gap_closed_*` is the share of the constant-to-oracle gap each
 # view's images closed (1: the floor reached, 0: no better than the mean).

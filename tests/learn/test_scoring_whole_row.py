@@ -13,6 +13,7 @@ from uavterrain.core.contracts import METRICS, VIEWS
 from uavterrain.learn.crossval import PREDICTION_COLUMNS
 from uavterrain.learn.scoring import (
     block_bootstrap_improvement,
+    bootstrap_terrain_rows,
     bootstrap_whole_row,
     constant_errors,
     paired_errors,
@@ -183,3 +184,15 @@ def test_terrain_mean_rows_once_per_split_and_metric() -> None:
     network = table[table["predictor"] == "ResNet18"]
     assert len(network) == len(SPLITS) * len(METRICS) * len(VIEWS)
     assert set(network["view"]) == set(VIEWS)
+
+
+def test_terrain_rows_get_their_own_paired_interval() -> None:
+    """The mossy row's UAV error is exactly twice UGV's on every POI: (RMSE_ugv − RMSE_uav) /
+    RMSE_ugv = −1 in every resample; the Whole row is not a terrain row."""
+    predictions = halved_predictions(np.random.default_rng(0))
+    rows = bootstrap_terrain_rows(predictions, blocks_of(poi_ids()), ["spatial"], 200,
+                                  np.random.default_rng(SEED))
+    assert list(zip(rows["experiment"], rows["metric"])) == [("mossy", m) for m in METRICS]
+    assert (rows["improvement"] == -1.0).all()
+    assert (rows["ci_low"] == -1.0).all() and (rows["ci_high"] == -1.0).all()
+    assert (rows["share_not_better"] == 1.0).all() and (rows["pois"] == 30).all()

@@ -14,6 +14,7 @@ import pytest
 
 from uavterrain.core.contracts import METRICS, VIEWS
 from uavterrain.learn.scoring import (
+    bootstrap_terrain_rows,
     bootstrap_whole_row,
     score_folds,
     summarise_folds,
@@ -233,10 +234,17 @@ def test_document_from_the_producers_tables(tmp_path: Path) -> None:
     blocks = pd.Series([f"b{i % 6}" for i in range(48)], index=[f"p{i:02d}" for i in range(48)])
     intervals, skill = bootstrap_whole_row(predictions, blocks, SPLITS, 200,
                                            np.random.default_rng(0))
+    rows = bootstrap_terrain_rows(predictions, blocks, SPLITS, 200, np.random.default_rng(1))
     document = training_metrics(summary, view_improvement(summary), intervals, skill,
                                 whole_row_decomposition(predictions), hand_draws(),
-                                {"precision": "fp32"})
+                                {"precision": "fp32"}, rows)
     assert tuple(document) == TRAINING_METRICS_KEYS
+    terrains = sorted(set(predictions["experiment"]) - {"whole"})
+    assert set(document["bootstrap_rows"]) == {
+        f"{s}/{t}/{m}" for s in SPLITS for t in terrains for m in METRICS
+        if ((predictions["split"] == s) & (predictions["experiment"] == t)).any()}
+    for cell in document["bootstrap_rows"].values():
+        assert set(cell) == {"improvement"} | INTERVAL_KEYS
     assert set(document["rmse"]["spatial"]["mossy"]["uav"]["m_z"]) == CELL_KEYS
     assert set(document["bootstrap"]) == {f"{s}/{m}" for s in SPLITS for m in METRICS}
     assert set(document["error_decomposition"]) == {

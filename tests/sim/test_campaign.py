@@ -182,3 +182,50 @@ def test_recording_the_calibration_and_campus_beside_the_sites_writes_the_same_f
         for f in files:
             if f.parts[0] in ("calibration", "campus"):
                 assert (campaign / tree / f).read_bytes() == (inline / tree / f).read_bytes(), f
+
+
+def test_a_control_run_drives_the_full_world_and_films_it_without_relief(
+        campaign: Path, tmp_path: Path) -> None:
+    """``sim.world.relief: false``: every proprioceptive message is the full run's, byte for
+    byte (the wheels drive the full world, so the labels are the same), while the camera frames
+    differ and the truth world is the control's (no rock, root, stone or pebble)."""
+    from uavterrain.sim.config import FOREST_SITES, SimConfig
+    from uavterrain.sim.record.campaign import record_site
+
+    params = _smoke(["trails"])
+    params["world"]["relief"] = False
+    # the site alone, as record_campaign numbers it: captures and campus know no relief
+    record_site(SimConfig.from_params(params), "trails", FOREST_SITES.index("trails"),
+                tmp_path / "raw", tmp_path / "truth")
+    full = _read_bag(campaign / "raw" / "trails" / "bag")
+    control = _read_bag(tmp_path / "raw" / "trails" / "bag")
+    for topic in EXPECTED:
+        assert [m[2] for m in full[topic]] == [m[2] for m in control[topic]], topic
+    camera = "/zed_node/left_raw/image_raw_color/compressed"
+    assert len(full[camera]) == len(control[camera])
+    assert [m[2] for m in full[camera]] != [m[2] for m in control[camera]]
+    world = read_world(tmp_path / "truth", "trails")
+    assert not world.hidden_relief_m.any() and set(world.objects["kind"]) <= {"trail"}
+    assert not read_world(campaign / "truth", "trails").objects["kind"].isin(["trail"]).all()
+
+
+def test_the_control_cameras_ride_the_same_path_on_the_flat_world() -> None:
+    """The drive's plan reads only the site's extent: on the control world the robot keeps the
+    same stamps, positions and heading, while its attitude loses the relief (what a control
+    run's cameras ride on)."""
+    from uavterrain.sim.config import SimConfig
+    from uavterrain.sim.record.campaign import site_streams
+    from uavterrain.sim.vehicle.proprioception import simulate_proprioception
+    from uavterrain.sim.world.terrain import build_site_world
+
+    config = SimConfig.from_params(_smoke(["trails"]))
+    full_world = build_site_world("trails", config.world, site_streams(config.seed, "trails")[0])
+    flat_world = build_site_world("trails", config.world, site_streams(config.seed, "trails")[0],
+                                  relief=False)
+    full, flat = (simulate_proprioception(w, config.drive, site_streams(config.seed, "trails")[1],
+                                          t0_s=0.0).truth for w in (full_world, flat_world))
+    for name in ("t", "x_m", "y_m", "yaw_rad"):
+        assert np.array_equal(getattr(full, name), getattr(flat, name)), name
+    bumpy = np.std(np.diff(full.roll_rad)) + np.std(np.diff(full.pitch_rad))
+    smooth = np.std(np.diff(flat.roll_rad)) + np.std(np.diff(flat.pitch_rad))
+    assert smooth < bumpy / 3   # what remains is the topography and the turns

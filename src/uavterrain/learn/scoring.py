@@ -270,6 +270,24 @@ def bootstrap_whole_row(predictions: pd.DataFrame, blocks: pd.Series, splits: Se
     return improvement, skill.rename(columns={"improvement": "skill"})
 
 
+def bootstrap_terrain_rows(predictions: pd.DataFrame, blocks: pd.Series, splits: Sequence[str],
+                           n_boot: int, rng: np.random.Generator,
+                           level: float = 0.95) -> pd.DataFrame:
+    """UAV against UGV (:func:`paired_errors`) on every terrain row of ``predictions`` (each
+    experiment other than ``whole``) and split of ``splits`` that has it, per metric: the paired
+    block bootstrap of :func:`block_bootstrap_improvement`, drawn from ``rng`` in a fixed order
+    (rows sorted by name). Columns ``split, experiment, metric`` and the bootstrap's numbers."""
+    present = predictions[predictions["experiment"] != "whole"][["split", "experiment"]]
+    rows = []
+    for split in splits:
+        for experiment in sorted(present.loc[present["split"] == split, "experiment"].unique()):
+            for metric in METRICS:
+                errors = paired_errors(predictions, experiment, split, metric)
+                rows.append({"split": split, "experiment": experiment, "metric": metric,
+                             **block_bootstrap_improvement(errors, blocks, n_boot, rng, level)})
+    return pd.DataFrame(rows)
+
+
 def whole_row_decomposition(predictions: pd.DataFrame) -> pd.DataFrame:
     """Fold means of :func:`error_decomposition` for the Whole row's networks and, once (it is
     the same for both views), its terrain-mean predictor; ``bias2_excess`` and ``two_cov`` added.

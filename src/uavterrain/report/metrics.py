@@ -17,7 +17,8 @@ import pandas as pd
 from uavterrain.report.errors import ReportError
 
 TRAINING_METRICS_KEYS = ("rmse", "improvement", "mean_improvement_whole", "bootstrap",
-                         "skill_over_constant", "error_decomposition", "fold_draws", "run")
+                         "bootstrap_rows", "skill_over_constant", "error_decomposition",
+                         "fold_draws", "run")
 
 
 def _number(value: Any) -> float | None:
@@ -41,14 +42,16 @@ def rmse_cells(summary: pd.DataFrame) -> dict[str, Any]:
 def training_metrics(summary: pd.DataFrame, improvements: pd.DataFrame,
                      intervals: pd.DataFrame, skill: pd.DataFrame,
                      decomposition: pd.DataFrame, draws: Mapping[str, Any],
-                     run: Mapping[str, Any]) -> dict[str, Any]:
+                     run: Mapping[str, Any],
+                     row_intervals: pd.DataFrame | None = None) -> dict[str, Any]:
     """The document of ``results/cv/metrics.json``.
 
     ``summary``: fold summary; ``improvements``: :func:`~uavterrain.learn.scoring.view_improvement`;
     ``intervals``, ``skill``: :func:`~uavterrain.learn.scoring.bootstrap_whole_row`;
     ``decomposition``: :func:`~uavterrain.learn.scoring.whole_row_decomposition`; ``draws``: the
     probes over fold draws (already plain numbers); ``run``: how the stage ran (seconds, images,
-    device, precision).
+    device, precision); ``row_intervals``: :func:`~uavterrain.learn.scoring.bootstrap_terrain_rows`
+    (UAV against UGV on each terrain row), under ``bootstrap_rows``.
     """
     interval_keys = ("ci_low", "ci_high", "share_not_better")
     resnet = decomposition.xs("ResNet18", level="predictor")
@@ -62,6 +65,11 @@ def training_metrics(summary: pd.DataFrame, improvements: pd.DataFrame,
         "bootstrap": {f"{r.split}/{r.metric}": {"improvement": float(r.improvement),
                                                 **{k: float(getattr(r, k)) for k in interval_keys}}
                       for r in intervals.itertuples()},
+        "bootstrap_rows": {} if row_intervals is None else {
+            f"{r.split}/{r.experiment}/{r.metric}": {
+                "improvement": float(r.improvement),
+                **{k: float(getattr(r, k)) for k in interval_keys}}
+            for r in row_intervals.itertuples()},
         "skill_over_constant": {f"{r.split}/{r.view}/{r.metric}": {
             "skill": float(r.skill), **{k: float(getattr(r, k)) for k in interval_keys}}
             for r in skill.itertuples()},

@@ -33,6 +33,7 @@ _number = partial(read_number, low=None, error=SimConfigError)
 class WorldConfig:
     size_m: float          # side of a forest site's square area
     resolution_m: float    # raster cell
+    relief: bool = True    # False: the cameras film the honesty-control world (no relief)
 
     @classmethod
     def from_params(cls, p: dict[str, Any], path: str = "sim.world") -> WorldConfig:
@@ -44,7 +45,10 @@ class WorldConfig:
                 f"params {path}: size_m={size} at resolution_m={res} gives {cells:.3g} cells per "
                 f"layer (limit {MAX_WORLD_CELLS:.3g}); coarsen the raster or shrink the site"
             )
-        return cls(size, res)
+        relief = p.get("relief", True)
+        if not isinstance(relief, bool):
+            raise SimConfigError(f"params {path}.relief: expected true or false, got {relief!r}")
+        return cls(size, res, relief)
 
 
 @dataclass(frozen=True)

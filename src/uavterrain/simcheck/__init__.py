@@ -17,6 +17,12 @@ from uavterrain.simcheck.checks import (
     run_checks,
     write_results,
 )
+from uavterrain.simcheck.control import (
+    CONTROL_COLUMNS,
+    ControlError,
+    control_comparison,
+    control_verdict,
+)
 from uavterrain.simcheck.errors import (
     SimCheckError,
 )
@@ -56,9 +62,16 @@ from uavterrain.simcheck.relief import (
     explained_share,
     relief_visibility,
 )
+from uavterrain.simcheck.visibility import (
+    VisibilityError,
+    rock_top_visibility,
+    sessions_rock_visibility,
+)
 
 __all__ = [
+    "CONTROL_COLUMNS",
     "Check",
+    "ControlError",
     "DISTANCE_BINS_M",
     "NOT_APPLICABLE",
     "OBJECT_KINDS",
@@ -71,6 +84,7 @@ __all__ = [
     "SimCheckError",
     "UGV_BINS_M",
     "VIEWS_PER_POI",
+    "VisibilityError",
     "WHEEL_CONTACT_M",
     "appearance_rows",
     "assign_block_folds",
@@ -78,6 +92,8 @@ __all__ = [
     "check_attitude",
     "check_calibration",
     "check_sync",
+    "control_comparison",
+    "control_verdict",
     "compute_oracle_floor",
     "cross_run_pairs",
     "cross_validated_rmse",
@@ -96,7 +112,9 @@ __all__ = [
     "recorded_scale",
     "recordings_are_simulated",
     "relief_visibility",
+    "rock_top_visibility",
     "run_checks",
     "session_patch_errors",
+    "sessions_rock_visibility",
     "write_results",
 ]

@@ -155,11 +155,18 @@ def findings(root: Path) -> dict[str, Any]:
     from uavterrain.simcheck.patch_geometry import patch_geometry_report
     from uavterrain.simcheck.places import places_summary
     from uavterrain.simcheck.relief import relief_visibility
+    from uavterrain.simcheck.visibility import sessions_rock_visibility
 
     out: dict[str, Any] = {}
     contrast = appearance_rows(root / "data" / "sim_truth")
     if contrast:
         out["appearance_contrast"] = contrast
+    params = _read_yaml(root / "params.yaml") if (root / "params.yaml").is_file() else {}
+    altitude = params.get("sim", {}).get("drone", {}).get("altitude_m")
+    if altitude and (root / "data" / "sim_truth").is_dir():
+        # the paper's vegetation question, from geometry alone: can a camera see the rocks?
+        out["rocks_under_canopy"] = sessions_rock_visibility(root / "data" / "sim_truth",
+                                                             float(altitude))
     if (root / "data" / "patches" / "index.parquet").is_file():
         out["patch_geometry"] = patch_geometry_report(root)
     if (root / "data" / "labels.parquet").is_file():

@@ -104,10 +104,19 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
     timings: dict[str, float] = {}
     start = time.perf_counter()
     world = build_site_world(site, config.world, world_rng)
+    # the honesty control: the wheels drive the full world (same labels), the cameras film the
+    # same draw without its relief, so images can carry only the paint and the materials
+    filmed = world if config.world.relief else build_site_world(
+        site, config.world, site_streams(config.seed, site)[0], relief=False)
     timings["world"] = time.perf_counter() - start
     t0, origin = session_clock_and_origin(config, index)
     start = time.perf_counter()
     proprio = simulate_proprioception(world, config.drive, drive_rng, t0_s=t0)
+    # the cameras ride the world they film: in a control run a robot-mounted camera tilting with
+    # the full world's relief, or the drone filming the robot tilting, would carry the labels into
+    # the images. The plan depends on the site's extent only, so the path is the same
+    filmed_motion = proprio.truth if config.world.relief else simulate_proprioception(
+        filmed, config.drive, site_streams(config.seed, site)[1], t0_s=t0).truth
     timings["drive"] = time.perf_counter() - start
     session = session_name(site)
     meta: dict[str, Any] = {
@@ -118,12 +127,12 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
     }
     start = time.perf_counter()
     lighting = session_daylight(config, index)
-    rw = prepare_session_world(world, lighting)
+    rw = prepare_session_world(filmed, lighting)
     ground_rng, drone_rng, clock_rng = camera_rng.spawn(3)
     frames: list[int] = []
 
     def film_ground(recorder) -> None:
-        frames.append(add_ground_camera(recorder, rw, proprio.truth, config.scale,
+        frames.append(add_ground_camera(recorder, rw, filmed_motion, config.scale,
                                         cams.ground_rate_hz, cams.jpeg_quality, ground_rng, mount))
 
     write_session(raw_dir / session, meta, proprio, origin, writers=[film_ground], overwrite=True)
@@ -131,8 +140,8 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
     start = time.perf_counter()
     offset = float(clock_rng.uniform(-1.0, 1.0) * cams.drone_clock_offset_max_s)
     drone = DroneConfig(altitude_m=cams.drone_altitude_m)
-    first_frame_robot_s = proprio.truth.t[0] - drone.lead_s
-    flight = record_drone_video(raw_dir / session / "drone", rw, proprio.truth, config.scale,
+    first_frame_robot_s = filmed_motion.t[0] - drone.lead_s
+    flight = record_drone_video(raw_dir / session / "drone", rw, filmed_motion, config.scale,
                                 cams.drone_fps, drone, drone_rng,
                                 drone_clock_start_s=first_frame_robot_s - offset)
     timings["drone_video"] = time.perf_counter() - start
@@ -140,13 +149,14 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
     step = max(1, int(round(TRUTH_RESOLUTION_M / config.world.resolution_m)))
     recipe = {"site": site, "seed": config.seed, "size_m": config.world.size_m,
               "resolution_m": config.world.resolution_m, "stream": "site_streams(seed, site)[0]",
-              "stored_every_nth_cell": step}
-    write_site_truth(truth_dir, session, world.downsampled(step), proprio.truth, overwrite=True,
+              "stored_every_nth_cell": step, "relief": config.world.relief}
+    # the truth world is the one the cameras saw (the control's, in a control run)
+    write_site_truth(truth_dir, session, filmed.downsampled(step), proprio.truth, overwrite=True,
                      origin=origin, extra={"robot_clock_start_s": t0, "world_recipe": recipe})
     write_flight_truth(truth_dir / session, flight)
     add_truth_items(truth_dir, session, {
         # measured here, on the full-resolution world the cameras saw (the truth is decimated)
-        "appearance_contrast": appearance_contrast(world, rw.lighting,
+        "appearance_contrast": appearance_contrast(filmed, rw.lighting,
                                                    irradiance=rw.irradiance),
         "sun": {"elevation_deg": round(lighting.sun_elevation_deg, 3),
                 "azimuth_enu_deg": round(lighting.sun_azimuth_deg, 3)},

@@ -61,6 +61,12 @@ from uavterrain.sim.world.ruggedness import (
     ruggedness_field,
     thin_objects,
 )
+from uavterrain.sim.world.stamping import (
+    PEBBLE_EXPONENT,
+    StampError,
+    draw_pebbles,
+    stamp_stones,
+)
 from uavterrain.sim.world.surface import (
     HIDDEN_CORRELATION,
     HIDDEN_SPAN,
@@ -122,6 +128,7 @@ __all__ = [
     "N0_CYCLE_PER_M",
     "OBJECT_COLUMNS",
     "ObjectError",
+    "PEBBLE_EXPONENT",
     "PUDDLE_DEPTH_M",
     "ROAD_HALF_WIDTH_M",
     "ROUGHNESS_MIN_FREQUENCY",
@@ -137,6 +144,7 @@ __all__ = [
     "TALL_GRASS",
     "TerrainError",
     "Texture",
+    "StampError",
     "World",
     "WorldError",
     "block_clumping_index",
@@ -149,6 +157,7 @@ __all__ = [
     "correlated_uniforms",
     "crr_layer",
     "draw_holes",
+    "draw_pebbles",
     "draw_logs",
     "draw_rocks",
     "draw_roots",
@@ -177,6 +186,7 @@ __all__ = [
     "stamp_holes",
     "stamp_ridges",
     "stamp_rocks",
+    "stamp_stones",
     "synthesize_iso8608",
     "thin_objects",
     "topography_m",

@@ -23,6 +23,7 @@ from uavterrain.sim.world.objects import (
     stamp_rocks,
 )
 from uavterrain.sim.world.random_fields import smooth_noise, smooth_uniform, smoothstep
+from uavterrain.sim.world.stamping import PEBBLE_EXPONENT, draw_pebbles, stamp_stones
 from uavterrain.sim.world.surface import (
     crr_layer,
     hidden_factors,
@@ -174,9 +175,16 @@ def build_campus_world(size_m: tuple[float, float], resolution_m: float,
     crr_factor, damping = hidden_factors(shape, res, rng)
     objects = pd.concat([p for p in rows if len(p)] or [pd.DataFrame(columns=OBJECT_COLUMNS)],
                         ignore_index=True)
+    albedo = paint_ground(material, variant, res, rng)
+    # the forest sites' appearance model: the road's and the gravel's grain is pebbles (drawn
+    # last, so the layout and the painted albedo keep their draws)
+    pebbles = np.zeros(shape, np.float32)
+    stamp_stones(pebbles, raster, **draw_pebbles(raster, material, np.ones(shape, np.float32), rng),
+                 exponent=PEBBLE_EXPONENT)
+    height += pebbles
     return World(site="campus", resolution_m=res, origin_xy_m=raster.origin_xy_m, height_m=height,
                  hidden_relief_m=hidden, material=material,
                  crr=crr_layer(material, variant, crr_factor),
                  damping_scale=damping.astype(np.float32), canopy_height_m=canopy_height,
-                 leaf_area_density=lad, albedo=paint_ground(material, variant, res, rng),
+                 leaf_area_density=lad, albedo=albedo,
                  canopy_albedo=canopy_albedo, objects=objects, seed=seed)

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from uavterrain.sim.errors import SimError
+from uavterrain.sim.world.stamping import stamp_stones
 
 OBJECT_COLUMNS = ["kind", "x", "y", "length_m", "width_m", "height_m", "yaw_rad", "layer", "under"]
 
@@ -150,19 +151,14 @@ def _local_uv(dx: np.ndarray, dy: np.ndarray, yaw: float) -> tuple[np.ndarray, n
 
 def stamp_rocks(relief: np.ndarray, raster: Raster, rocks: pd.DataFrame,
                 cover: np.ndarray | None = None) -> None:
-    """Raise ``relief`` (m) by rounded ellipsoidal rocks; mark their footprint in ``cover``."""
-    for r in rocks.itertuples(index=False):
-        win = raster.window(r.x, r.y, 0.5 * r.length_m)
-        if win is None:
-            continue
-        sl, dx, dy = win
-        u, v = _local_uv(dx, dy, r.yaw_rad)
-        rho2 = (u / (0.5 * r.length_m)) ** 2 + (v / (0.5 * r.width_m)) ** 2
-        # exponent < 1: steep flanks and a rounded top, like a half-buried stone
-        z = np.float32(r.height_m) * np.clip(1.0 - rho2, 0.0, None) ** 0.6
-        np.maximum(relief[sl], z, out=relief[sl])
-        if cover is not None:
-            cover[sl] |= rho2 < 0.9
+    """Raise ``relief`` (m) by rounded ellipsoidal rocks; mark their footprint in ``cover``.
+
+    The profile exponent 0.6 (< 1) gives steep flanks and a rounded top, like a half-buried stone;
+    the footprint is where ρ² < 0.9 (:func:`~uavterrain.sim.world.stamping.stamp_stones`).
+    """
+    stamp_stones(relief, raster, *(rocks[c].to_numpy(np.float64) for c in
+                                   ("x", "y", "length_m", "width_m", "height_m", "yaw_rad")),
+                 exponent=0.6, cover=cover, cover_rho2=0.9)
 
 
 def stamp_holes(relief: np.ndarray, raster: Raster, holes: pd.DataFrame) -> None:

@@ -13,14 +13,18 @@ cameras see it only through the objects and relief it places.
 ``w = exp(σ·g) / mean(exp(σ·g))`` with ``g`` a unit Gaussian field of white noise filtered by a
 Gaussian of standard deviation ``scale_m / 2``: its power spectrum is Gaussian,
 ``S(k) ∝ exp(−k² scale_m² / 4)`` (k in rad/m), so blobs are about ``scale_m`` across and the
-correlation of ``g`` at a lag r is ``exp(−r² / scale_m²)``. ``scale_m`` = 6 m puts a blob well
-above a patch (1.5 m) and a label window (2.44 m) and below a site (36 m), so several blobs lie
-in every site and a straight run crosses one in a few metres; ``g`` keeps a correlation of 0.78 at
+correlation of ``g`` at a lag r is ``exp(−r² / scale_m²)``. ``scale_m`` = 8 m puts a blob well
+above a patch (1.5 m) and a label window (2.44 m) and below a site (44 m), so several blobs lie
+in every site and a straight run crosses one in a few metres; ``g`` keeps a correlation of 0.87 at
 3 m. The lognormal keeps ``w`` positive with mean 1, so a site's mean densities and ISO level
-stay those of its recipe; σ = 1.1 gives a 10–90 % range of exp(∓1.28σ − σ²/2) = 0.13–2.2. A
-smaller σ drowns in the Poisson scatter of the objects themselves: at 0.8, two passes over the same
-metre agreed on M_z (Spearman over pairs ≤ 1 m apart) on three sites of five, and M_z kept a 3 m
-autocorrelation of 0.15 on two (the default campaign, seed 20240927).
+stay those of its recipe; σ = 1.4 gives a 10–90 % range of exp(∓1.28σ − σ²/2) = 0.06–2.2.
+
+Measured on the three seeds of docs/seeds.md (the drive of the default profile, labels as the
+``labels`` stage computes them): at 6 m and σ = 1.1, two passes over the same metre agreed on M_z
+(Spearman over pairs ≤ 1 m apart ≥ 0.3) on 3–5 sites of five and the worlds' M_z medians reached
+1.35 on the mossy site; at 8 m and σ = 1.4 they agreed on four or five on every seed, with M_z
+medians 0.15–0.9. What a window feels still mixes the field with the Poisson scatter of single
+rocks and roots, so the 3 m autocorrelation of M_z varies from seed to seed (docs/seeds.md).
 """
 
 from __future__ import annotations
@@ -36,9 +40,9 @@ __all__ = ["RUGGEDNESS_SCALE_M", "RUGGEDNESS_SIGMA_LN", "RuggednessError", "rugg
            "thin_objects"]
 
 #: blob size of the ruggedness field (m): the correlation length of its Gaussian parent
-RUGGEDNESS_SCALE_M = 6.0
+RUGGEDNESS_SCALE_M = 8.0
 #: log-standard deviation of the ruggedness field: how much rougher a rough patch is
-RUGGEDNESS_SIGMA_LN = 1.1
+RUGGEDNESS_SIGMA_LN = 1.4
 
 
 class RuggednessError(SimError, ValueError):

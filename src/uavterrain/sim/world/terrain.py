@@ -41,6 +41,7 @@ from uavterrain.sim.world.ruggedness import (
     ruggedness_field,
     thin_objects,
 )
+from uavterrain.sim.world.stamping import PEBBLE_EXPONENT, draw_pebbles, stamp_stones
 from uavterrain.sim.world.surface import (
     crr_layer,
     hidden_factors,
@@ -161,9 +162,9 @@ def _stamp_objects(recipe: SiteRecipe, raster: Raster, material: np.ndarray, com
     """Draw the recipe's objects: ``(relief_m, hidden_relief_m, objects)``.
 
     Rocks, roots, hidden stones and holes are drawn at their rate times the largest
-    ``ruggedness`` and thinned to its local value; rut depth follows it. Logs do not: a fallen
-    tree lies where it fell. Rock and wood footprints overwrite ``material`` in place (a rock
-    shows as rock).
+    ``ruggedness`` and thinned to its local value; rut depth follows it; pebbles are drawn per
+    cell at their material's density times it. Logs do not: a fallen tree lies where it fell. Rock
+    and wood footprints overwrite ``material`` in place (a rock shows as rock); pebbles do not.
     """
     shape = raster.shape
     peak = float(ruggedness.max())
@@ -210,20 +211,26 @@ def _stamp_objects(recipe: SiteRecipe, raster: Raster, material: np.ndarray, com
         parts.append(ruts)
     material[rock_cover] = MATERIAL_INDEX["rock"]
     material[wood_cover] = MATERIAL_INDEX["wood"]
+    pebbles = draw_pebbles(raster, material, ruggedness, rng)
+    stamp_stones(relief, raster, **pebbles, exponent=PEBBLE_EXPONENT)
     objects = pd.concat([p for p in parts if len(p)] or [pd.DataFrame(columns=OBJECT_COLUMNS)],
                         ignore_index=True)
     return relief + dips, hidden, objects
 
 
 def build_site_world(site: str, config: WorldConfig, rng: np.random.Generator,
-                     ruggedness: np.ndarray | None = None) -> World:
+                     ruggedness: np.ndarray | None = None, relief: bool = True) -> World:
     """Synthesise the world of forest ``site`` (one of ``FOREST_SITES``).
 
     A square of ``config.size_m`` (m) at ``config.resolution_m`` (m/cell), centred on the ENU
     origin. Layers are float32 (heights in m, LAD in m²/m³, albedo linear RGB 0..1); the objects
     frame lists rocks, roots, logs, holes, ruts, trails and hidden stones (:data:`OBJECT_COLUMNS`).
-    ``ruggedness``: an (H, W) field to use instead of the site's own draw (a control world, or a
-    test that the appearance does not read it).
+    ``ruggedness``: an (H, W) field to use instead of the site's own draw (a test that the
+    appearance does not read it). ``relief=False`` builds the honesty-control world of the same
+    draw: topography, materials, vegetation and the albedo painted on them as in the full world,
+    but no ISO 8608 roughness, no objects (rocks, roots, logs, holes, ruts, hidden stones,
+    pebbles) and no ruggedness; only the trail rows remain in ``objects``. Its albedo equals the
+    full world's wherever the full world has no rock or wood footprint.
     """
     if site not in SITE_RECIPES:
         raise TerrainError(f"unknown forest site {site!r}; known: {list(FOREST_SITES)}")
@@ -234,7 +241,9 @@ def build_site_world(site: str, config: WorldConfig, rng: np.random.Generator,
     regions_rng, rugged_rng, relief_rng, objects_rng, canopy_rng, look_rng, hidden_rng = \
         rng.spawn(7)
     material, trails, lines = _regions(recipe, raster, regions_rng)
-    if ruggedness is None:
+    if not relief:
+        ruggedness = np.ones(shape, np.float32)
+    elif ruggedness is None:
         ruggedness = ruggedness_field(shape, res, rugged_rng, recipe.ruggedness_scale_m,
                                       recipe.ruggedness_sigma_ln)
     elif np.shape(ruggedness) != shape or not np.all(np.asarray(ruggedness) > 0):
@@ -245,17 +254,23 @@ def build_site_world(site: str, config: WorldConfig, rng: np.random.Generator,
     for r in recipe.regions:
         gd[MATERIAL_INDEX[r.material]], soft[MATERIAL_INDEX[r.material]] = r.gd_n0_m3, r.compliant
     lowpass = relief_rng.uniform(*recipe.lowpass_m)
-    height = topography_m(raster, relief_rng) + roughness_layer(
-        shape, res, gd[material] * ruggedness, soft[material], lowpass, relief_rng)
+    height = topography_m(raster, relief_rng)
+    if relief:
+        height += roughness_layer(shape, res, gd[material] * ruggedness, soft[material], lowpass,
+                                  relief_rng)
     # vegetation grows over rocks and roots: its regions are fixed before objects take cells
     canopy_regions = [(kind, material == MATERIAL_INDEX[m]) for m, kind in recipe.canopy.items()]
     canopy_mask = np.zeros(shape, bool)
     for _, mask in canopy_regions:
         canopy_mask |= mask
-    relief, hidden, objects = _stamp_objects(recipe, raster, material, soft[material],
-                                             canopy_mask, trails, lines,
-                                             np.asarray(ruggedness, np.float32), objects_rng)
-    height += relief
+    if relief:
+        bumps, hidden, objects = _stamp_objects(recipe, raster, material, soft[material],
+                                                canopy_mask, trails, lines,
+                                                np.asarray(ruggedness, np.float32), objects_rng)
+        height += bumps
+    else:
+        hidden = np.zeros(shape, np.float32)
+        objects = trails if len(trails) else pd.DataFrame(columns=OBJECT_COLUMNS)
     canopy_height, lad, canopy_albedo = grow_canopy(shape, res, canopy_regions, canopy_rng)
     variant = smooth_uniform(shape, res, 1.5, look_rng)
     crr_factor, damping = hidden_factors(shape, res, hidden_rng)
