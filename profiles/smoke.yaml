@@ -14,7 +14,8 @@ sim:
     size_m: [30.0, 20.0]
     resolution_m: 0.06
   drone:                        # at scale 16 the 0.35 m marker needs a lower, faster drone to be
-    fps: 1.0                    # tracked; without it no drone patch exists and `train` cannot run
+    fps: 2.0                    # tracked; without it no drone patch exists and `train` cannot run
+                                # (at 1 fps the vegetation session aligned 5 frames of the 8 needed)
     altitude_m: 6.0
 sync:
   marker:
