@@ -29,7 +29,7 @@ stages:
     cmd: python -m uavterrain.core.runner ingest
     deps:
       - notebooks/01_ingest.py
-      - data/raw
+      - ${data.raw_dir}
       - src/uavterrain/__init__.py
       - src/uavterrain/core
       - src/uavterrain/ingest
@@ -49,7 +49,7 @@ stages:
     cmd: python -m uavterrain.core.runner calibration
     deps:
       - notebooks/02_calibration.py
-      - data/raw/calibration
+      - ${data.raw_dir}/calibration
       - src/uavterrain/__init__.py
       - src/uavterrain/calib
       - src/uavterrain/core
@@ -67,7 +67,7 @@ stages:
     deps:
       - notebooks/03_sync.py
       - data/interim
-      - data/raw
+      - ${data.raw_dir}
       - src/uavterrain/__init__.py
       - src/uavterrain/core
       - src/uavterrain/ingest
@@ -90,7 +90,7 @@ stages:
     cmd: python -m uavterrain.core.runner patches
     deps:
       - notebooks/04_patch_extraction.py
-      - data/raw
+      - ${data.raw_dir}
       - data/interim
       - data/attitude
       - data/calibration.yaml
@@ -178,7 +178,7 @@ stages:
     cmd: python -m uavterrain.core.runner sim_check
     deps:
       - notebooks/99_sim_check.py
-      - data/raw
+      - ${data.raw_dir}
       - data/sim_truth
       - data/calibration.yaml
       - data/attitude

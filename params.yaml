@@ -1,6 +1,12 @@
 # One section per stage; profiles/*.yaml override only the keys that differ.
 # Units are in the key names; sources of the physical values are in docs/simulator.md.
 
+data:
+  # The recordings every stage reads. data/raw is the simulator's: the simulate stage writes it and
+  # `dvc repro` rewrites it. Your own go where no stage writes, e.g. data/recordings (`dvc add` it);
+  # stages then read them and simulate never touches them (docs/recordings.md)
+  raw_dir: data/raw
+
 sim:
   seed: 20240927
   scale: 4                      # image resolutions and patch pixels divided by this
@@ -32,6 +38,11 @@ sim:
   ground_camera:                # ZED X left; the paper's 5 Hz (profile paper) costs 5x the frames
     rate_hz: 1.0
     jpeg_quality: 90
+  recorder:                     # whose bag the robot writes; the robot and its physics stay the same
+    robot: warthog              # warthog: ROS 2, the topics below | husky: ROS 1, /imu/data,
+                                # /husky_velocity_controller/odom, /navsat/fix, no battery, /tf_static
+    imu_mount_rpy_deg: [0.0, 0.0, 0.0]  # the IMU's rotation in base_link (husky: e.g. [90, 0, 0])
+    cameras: true               # false: no ground camera topic and no drone video
   drone:                        # Mavic 3E nadir video; the paper's 30 fps in profile paper
     fps: 0.5                    # each POI is still seen in 2-4 frames; sync aligns tracks, not frames
     altitude_m: 10.0
@@ -49,6 +60,12 @@ robot:                          # the robot as the pipeline knows it (sync, patc
     yaw_deg: 0.0                # direction of the marker's top edge in base_link
 
 ingest:
+  imu:                          # the IMU table is base_link's (REP-103) after this rotation
+    mount_rpy_deg: [0.0, 0.0, 0.0]   # R_base_imu as ROS roll, pitch, yaw; or tf_static: read
+                                     # base_frame -> the IMU's header.frame_id from /tf_static
+    base_frame: base_link
+    max_gravity_tilt_deg: 20.0  # gravity further than this off +z after the mount is an error
+                                # naming the mount that fixes it (a robot parked on a slope passes)
   min_speed_mps: 0.2            # a session whose wheel speed never exceeds this has no motion: error
   gap_factor: 3.0               # a gap is a stamp interval > gap_factor x the topic's median interval
   backwards_tolerance_s: 0.05   # header stamps stepping back up to this are sorted and counted; more is an error
@@ -80,10 +97,11 @@ ingest:
       topic: /reachrs/tessellate/odom
       msgtype: nav_msgs/msg/Odometry
       position: [pose.pose.position.x, pose.pose.position.y, pose.pose.position.z]   # local ENU, m
+      geodetic: null            # a bag with fixes only: topic /emlid/fix, msgtype NavSatFix,
+                                # position: null, geodetic: [latitude, longitude, altitude],
+                                # covariance: position_covariance (to ENU about session.yaml's
+                                # enu_origin, else about the first fix; profiles/husky.yaml)
       covariance: pose.covariance
-      # a bag with fixes only: topic: /emlid/fix, msgtype: sensor_msgs/msg/NavSatFix,
-      # geodetic: [latitude, longitude, altitude], covariance: position_covariance
-      # (converted to ENU about session.yaml's enu_origin, else about the first fix)
     ground_camera:              # ZED X left, JPEG
       topic: /zed_node/left_raw/image_raw_color/compressed
       msgtype: sensor_msgs/msg/CompressedImage
@@ -97,7 +115,14 @@ calibration:
   # detection: findChessboardCorners runs on the image enlarged by each factor in turn until the
   # board is found (far squares are a few px deep at scale 4; the quad finder needs more)
   upsample_factors: [2, 3, 1]
-  subpix_window_frac: 0.5       # cornerSubPix half-window / the corner's local square height
+  # cornerSubPix half-window = this x the corner's local spacing (its distance to the nearest
+  # grid line not through it, the board's outer edge included), at least subpix_min_window_px,
+  # never reaching that line; any resolution (docs/design.md, Calibration)
+  subpix_window_spacing_frac: 0.3
+  subpix_min_window_px: 3
+  intrinsics: given             # given: the file capture.yaml names (ROS camera_info or OpenCV
+                                # FileStorage YAML/XML) | calibrate: cv2.calibrateCamera over the
+                                # captures (boards at varied tilts, not all on one plane)
   max_board_rms_px: 1.0         # skip a capture whose own board pose leaves a larger residual
   min_captures: 3               # fewer usable captures than this is an error
   # tape accuracy used only where capture.yaml states none (its `measurement` block)
@@ -153,6 +178,10 @@ labels:
   max_gap_factor: 1.5           # a stream interval > this x its median interval touching W drops the POI
   omega_aggregation: mean       # M_ω = mean over W of ‖(ω_x, ω_y)‖ (or rms)
   vibration:                    # M_z = ln(1 + B), B = ∫ Welch PSD of a_z over band_hz
+    # auto (band_hz, nperseg, noverlap): from each session's measured IMU rate fs: band
+    # [1, min(30, 0.8 fs/2)] Hz, nperseg = the samples in one window floor(2α fs), noverlap half
+    # of it; results/labels_summary.json states what each session used. Left explicit: at 100 Hz
+    # auto gives nperseg 101, not 100, so the labels would change.
     band_hz: [1.0, 30.0]
     nperseg: 100                # 1 s at 100 Hz: one Hann segment per 1.01 s window, 1 Hz bins
     noverlap: 50

@@ -16,11 +16,13 @@
 # # 01 · Ingest: raw robot recordings → tidy tables
 #
 # Paper Sec. III-A (data collection) and stage `ingest` of `docs/design.md`. Every session folder of
-# `data/raw/` (a `session.yaml` and a ROS 1 or ROS 2 bag) is read once through the topic map of
+# the recordings (`data.raw_dir`: `data/raw/` when simulated; a `session.yaml` and a ROS 1 or ROS 2
+# bag) is read once through the topic map of
 # `params.yaml` (`ingest.topics`: role → topic, message type, field paths), and written to
 # `data/interim/<session>/` as parquet tables with header stamps as the time base `t`:
-# IMU, battery (discharge-positive current, power), wheel odometry, RTK in local ENU, camera info,
-# and the ground camera's frame index keyed by (session, topic, stamp in ns). Images stay in the
+# IMU (rotated into base_link by its mount), battery (discharge-positive current, power), wheel
+# odometry, RTK in local ENU, camera info, and the ground camera's frame index keyed by (session,
+# topic, stamp in ns); a role the bag lacks has no table. Images stay in the
 # bag. The per-topic report (counts, rates, gaps, stamps out of order, duplicates, NaNs, corrupt
 # frames) goes to each session's `ingest_report.json` and, combined, to the metric file
 # `results/ingest_report.json`. Bad input (a missing topic, an unreadable bag, stamps stepping
@@ -71,6 +73,20 @@ for report in reports:
         if topic.corrupt_frames:
             print(f"  {topic.topic}: {topic.corrupt_frames} corrupt frames at stamps (ns) "
                   f"{topic.corrupt_stamps_ns[:10]} ({'; '.join(topic.corrupt_reasons)})")
+
+# %% [markdown]
+# ## The IMU's mount, gravity, and where position and speed come from
+# The IMU table is base_link's after the mount (`ingest.imu`); gravity, measured on the samples at
+# rest, must then point within `max_gravity_tilt_deg` of +z. Position comes from RTK odometry or
+# NavSatFix, else from dead reckoning; speed from wheel odometry, else from the track
+# (`uavterrain.ingest.motion`).
+
+# %%
+display(pd.DataFrame({r.session: {
+    "mount_rpy_deg": (r.imu_mount or {}).get("rpy_deg"),
+    "mount_from": (r.imu_mount or {}).get("source"),
+    "gravity_tilt_deg": (r.imu_mount or {}).get("gravity", {}).get("tilt_deg"),
+    **(r.motion_sources or {})} for r in reports}).T)
 
 # %% [markdown]
 # ## Rates and the longest stamp interval of each topic

@@ -23,14 +23,17 @@
 # was taped in the field (`data/raw/calibration/capture.yaml`).
 #
 # In every image the board's inner corners are detected (`cv2.findChessboardCorners`, refined by
-# `cv2.cornerSubPix`) and its pose is solved with `cv2.solvePnP` from the intrinsics of
-# `camera_info.yaml`. A board on the ground fixes the camera's height, roll and pitch by itself;
-# x, y and yaw come only from the tape. Since the camera never moves between captures, one
-# transform must explain every board: it is solved jointly over all of them, each board allowed
-# a small in-plane correction (x, y, yaw) held to the tape's stated accuracy. The result, the
-# intrinsics, the reprojection errors, the per-placement spread and the captures skipped go to
-# `data/calibration.yaml` for the patch extraction stage (`uavterrain.calib.extrinsics` has the
-# details).
+# `cv2.cornerSubPix`, each corner's window a fraction of its local spacing) and its pose is solved
+# with `cv2.solvePnP` from the intrinsics: given in the file `capture.yaml` names (ROS camera_info
+# or OpenCV FileStorage), or, with `calibration.intrinsics: calibrate`, calibrated from the
+# captures by `cv2.calibrateCamera` (its RMS and per-view errors go to the output). A board on the
+# ground fixes the camera's height, roll and pitch by itself; x, y and yaw come only from the
+# tape. Since the camera never moves between captures, one transform must explain every board: it
+# is solved jointly over all of them, each board allowed a small in-plane correction (x, y, yaw)
+# held to the tape's stated accuracy. The result, the intrinsics, the reprojection errors, the
+# per-placement spread and the captures skipped go to `data/calibration.yaml` for the patch
+# extraction stage (`uavterrain.calib.extrinsics` has the details, `uavterrain.calib.corners` and
+# `uavterrain.calib.intrinsics` the detection and the camera).
 #
 # Run by the pipeline (`dvc repro calibration`) the notebook gets `recompute=True` and writes
 # `data/calibration.yaml` and the figure. Opened in JupyterLab it keeps `recompute = False`: once
@@ -54,7 +57,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from uavterrain.calib.extrinsics import (
+from uavterrain.calib import (
     Settings,
     board_transform,
     calibrate,
@@ -66,7 +69,8 @@ from uavterrain.calib.extrinsics import (
 from uavterrain.core import paths
 from uavterrain.core.plotting import save_figure, use_style
 
-source = "data/raw/calibration"
+# the captures of the recordings the stages read (params data.raw_dir; data/raw when simulated)
+source = (paths.raw_dir() / "calibration").relative_to(paths.ROOT).as_posix()
 target = paths.project_path("data/calibration.yaml")
 result = calibrate(paths.project_path(source), Settings.from_params(calibration))
 if recompute:

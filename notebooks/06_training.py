@@ -87,7 +87,9 @@ use_style()
 config = crossval.CrossValConfig.from_params(train["crossval"])
 device = select_device()
 data = crossval.read_crossval_data(paths.data_dir())
-print(f"device {device}; {len(data.pois)} POIs; patches "
+# the metrics data/labels.parquet holds: M_p only where every session had a battery table
+metric_list = data.metrics
+print(f"device {device}; {len(data.pois)} POIs; metrics {', '.join(metric_list)}; patches "
       + ", ".join(f"{v} {a.shape}" for v, a in data.arrays.items()))
 
 # %% [markdown]
@@ -122,7 +124,8 @@ display(result.timings.groupby(["experiment", "split", "view"])["seconds"].sum()
 
 # %%
 size_px = int(data.arrays["uav"].shape[1]) if config.size_px is None else config.size_px
-caption = tables.table1_caption(config, size_px, int(cells["pois"].max()), result.precision)
+caption = tables.table1_caption(config, size_px, int(cells["pois"].max()), result.precision,
+                                metrics=metric_list)
 if recompute:
     tables.write_table1(cells, caption, paths.project_path("tables"))
 display(Markdown((paths.project_path("tables") / "table1.md").read_text(encoding="utf-8")))
@@ -132,7 +135,8 @@ display(Markdown((paths.project_path("tables") / "table1.md").read_text(encoding
 # Left the paper's RMSE, right ours (random split, as in the paper), and the improvement
 # $(\mathrm{UGV} - \mathrm{UAV}) / \mathrm{UGV}$ of each cell: positive when the drone's view
 # predicts better. The absolute values are not comparable (other terrain, other label ranges,
-# a simulator, a CPU budget); the sign and size of the improvement are the claim.
+# a simulator, a CPU budget); the sign and size of the improvement are the claim. A published
+# metric our labels do not hold keeps its numbers, its `note` says why ours has none.
 
 # %%
 published = paper.table1()
@@ -146,7 +150,7 @@ for name, table in (("paper", published), ("ours", ours)):
     wide = table.pivot_table(index=["experiment", "metric"], columns="view", values="rmse")
     side = side.merge(wide.add_prefix(f"{name}_").reset_index(), on=["experiment", "metric"],
                       how="left")
-display(side.round(4))
+display(paper.mark_not_reproduced(side, metric_list).round(4))
 
 # %% [markdown]
 # ### The abstract's 21.37 % and 37.35 %
@@ -160,13 +164,16 @@ our_terrains = tuple(e for e in ours["experiment"].unique() if e != "whole")
 stated = paper.ABSTRACT_IMPROVEMENT
 claims = pd.DataFrame([
     {"quantity": f"mean improvement, {name}", "paper_stated": stated[key],
-     "paper_table": paper.mean_improvement(published, rows),
+     "paper_table": paper.mean_improvement(published, rows, metrics=metric_list),
      "ours": (paper.mean_improvement(ours, our_rows)
               if set(our_rows) <= set(ours["experiment"]) else np.nan)}
     for name, key, rows, our_rows in (
         ("Whole row", "whole", ("whole",), ("whole",)),
         ("Vegetation row", "vegetation", ("vegetation",), ("vegetation",)),
         ("the terrain rows' cells", "whole", terrain_rows, our_terrains))])
+if set(metric_list) != set(published["metric"]):
+    print(f"paper_table: the paper's cells of {', '.join(metric_list)} only, the metrics ours "
+          "reproduces; paper_stated is over all three")
 display(claims.style.format({c: "{:.2%}" for c in ("paper_stated", "paper_table", "ours")}))
 
 # %% [markdown]
@@ -221,9 +228,9 @@ display(whole.pivot_table(index=["metric", "view"], columns="split",
 # carry little information about that label that transfers to new ground.
 
 # %%
-labels_by_poi = data.labels.set_index("poi_id")[["m_z", "m_omega", "m_p"]]
+labels_by_poi = data.labels.set_index("poi_id")[list(metric_list)]
 stats = probe.poi_statistics(data.index, data.arrays, config.ugv_max_distance_m)
-held_out = whole_predictions[(whole_predictions["metric"] == "m_z")
+held_out = whole_predictions[(whole_predictions["metric"] == metric_list[0])
                              & (whole_predictions["view"] == "uav")]
 network = whole.assign(probe="ResNet18")[["view", "split", "metric", "probe",
                                           "ratio_to_constant"]]
@@ -264,10 +271,11 @@ display(beyond_terrain.unstack("view").rename_axis(
     "share of draws: statistics + true terrain below true terrain alone"))
 network_cells = whole[whole["split"] == "spatial"]
 network_meets = bool((network_cells["rmse_mean"] < network_cells["constant_mean"]).all())
+every = f"all {2 * len(metric_list)}"  # metrics by views: six, four without M_p
 display(Markdown(
-    f"Share of {len(draws)} spatial partitions in which all six Whole cells are below the "
+    f"Share of {len(draws)} spatial partitions in which {every} Whole cells are below the "
     "constant: " + ", ".join(f"{name} {share:.0%}" for name, share in criterion_share.items())
-    + f". The networks, on draw 0 only: {'all six below' if network_meets else 'not all six'}."))
+    + f". The networks, on draw 0 only: {every + ' below' if network_meets else 'not ' + every}."))
 
 # %%
 save_figure(figures.plot_fold_draws(over_draws, network_cells), "train_fold_draws",

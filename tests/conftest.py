@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -26,3 +29,21 @@ def scratch_project(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
         shutil.copytree(REPO / folder, root / folder)
     monkeypatch.setenv("UAVTERRAIN_ROOT", str(root))
     return root
+
+
+@pytest.fixture()
+def dvc_project(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[Path, list[str]]:
+    """``(root, dvc)``: the pipeline's files in a scratch DVC repository (no git) and the command
+    that runs DVC there; each stage's ``python -m …`` finds this environment's python first."""
+    root = tmp_path / "project"
+    root.mkdir()
+    for name in ("dvc.yaml", "params.yaml", ".dvcignore"):
+        shutil.copy(REPO / name, root / name)
+    for folder in ("profiles", "notebooks", "src"):
+        shutil.copytree(REPO / folder, root / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.delenv("UAVTERRAIN_ROOT", raising=False)
+    monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}:{os.environ['PATH']}")
+    dvc = [sys.executable, "-m", "dvc"]
+    subprocess.run(dvc + ["init", "--no-scm", "-q"], cwd=root, check=True)
+    subprocess.run(dvc + ["config", "core.analytics", "false"], cwd=root, check=True)
+    return root, dvc

@@ -76,7 +76,10 @@ def declared_outputs(dvc_yaml: dict) -> list[str]:
 
 DVC = yaml.safe_load((REPO / "dvc.yaml").read_text(encoding="utf-8"))
 PARAMS = yaml.safe_load((REPO / "params.yaml").read_text(encoding="utf-8"))
-OUTPUTS = declared_outputs(DVC)
+#: a user's recordings folder, named by the profiles' data.raw_dir: an input no stage writes
+USER_RECORDINGS = sorted({yaml.safe_load(p.read_text(encoding="utf-8")).get("data", {})
+                          .get("raw_dir", "") for p in (REPO / "profiles").glob("*.yaml")} - {""})
+OUTPUTS = declared_outputs(DVC) + USER_RECORDINGS
 STAGES = list(DVC["stages"])
 
 

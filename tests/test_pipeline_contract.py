@@ -18,8 +18,26 @@ from uavterrain.core.runner import stage_notebook, stage_sections
 from import_graph import import_closure, imported_modules, stage_units
 
 REPO = Path(__file__).resolve().parents[1]
-STAGES: dict = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
 PARAMS: dict = yaml.safe_load((REPO / "params.yaml").read_text())
+
+
+def _resolve(node, params: dict):
+    """dvc.yaml with its ``${a.b}`` templates filled from params.yaml, as DVC resolves them."""
+    if isinstance(node, dict):
+        return {k: _resolve(v, params) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_resolve(v, params) for v in node]
+    if isinstance(node, str):
+        def lookup(match: re.Match) -> str:
+            value = params
+            for part in match.group(1).split("."):
+                value = value[part]
+            return str(value)
+        return re.sub(r"\$\{([\w.]+)\}", lookup, node)
+    return node
+
+
+STAGES: dict = _resolve(yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"], PARAMS)
 DVC_MANAGED = {"data", "results", "reports", "figures", "tables", "models"}
 
 SECTION_CALL = re.compile(r"load_section\(\s*['\"](\w+)['\"]")

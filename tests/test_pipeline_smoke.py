@@ -8,10 +8,7 @@ outputs as much as the notebooks.
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -23,20 +20,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.slow
-def test_dvc_repro_runs_every_stage_on_the_smoke_profile(tmp_path: Path,
-                                                         monkeypatch: pytest.MonkeyPatch) -> None:
-    root = tmp_path / "project"
-    root.mkdir()
-    for name in ("dvc.yaml", "params.yaml", ".dvcignore"):
-        shutil.copy(REPO / name, root / name)
-    for folder in ("profiles", "notebooks", "src"):
-        shutil.copytree(REPO / folder, root / folder, ignore=shutil.ignore_patterns("__pycache__"))
-    monkeypatch.delenv("UAVTERRAIN_ROOT", raising=False)
-    # dvc runs each stage's `python -m …` through the shell: the environment's python first
-    monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}:{os.environ['PATH']}")
-    dvc = [sys.executable, "-m", "dvc"]
-    subprocess.run(dvc + ["init", "--no-scm", "-q"], cwd=root, check=True)
-    subprocess.run(dvc + ["config", "core.analytics", "false"], cwd=root, check=True)
+def test_dvc_repro_runs_every_stage_on_the_smoke_profile(
+        dvc_project: tuple[Path, list[str]]) -> None:
+    root, dvc = dvc_project
     apply_profile("smoke", root)
     run = subprocess.run(dvc + ["repro"], cwd=root, capture_output=True, text=True)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from uavterrain.calib import extrinsics as cal
+import uavterrain.calib as cal
 from uavterrain.core.geometry import compose_transform
 from uavterrain.sim.record.calibration_capture import (
     DEFAULT_PLACEMENTS,

@@ -19,6 +19,8 @@ from uavterrain.dataset.labels import (
     compute_labels,
     compute_vibration,
     integrate_band,
+    interim_reader,
+    label_metrics,
     make_gaussian_kernel,
     median_by_terrain,
     smooth_runs,
@@ -322,3 +324,148 @@ def test_missing_columns_name_the_table() -> None:
     with pytest.raises(LabelError, match="battery table lacks columns"):
         compute_labels(straight_pois([5.0]), CONFIG,
                        reader({"s1": (imu, battery.drop(columns="voltage_v"))}))
+
+
+# --- absent inputs, and the M_z settings that follow the IMU rate ---------------------------------
+
+
+def test_a_session_without_a_battery_leaves_m_p_out_of_the_whole_campaign() -> None:
+    rng = np.random.default_rng(11)
+    imu_a, bat_a = streams(az=lambda t: 9.81 + rng.normal(0, 0.4, t.shape), wx=0.02, wy=0.01)
+    imu_b, _ = streams(az=lambda t: 9.81 + np.sin(2 * np.pi * 8 * t), wx=0.03, wy=0.04)
+    # battery samples missing around 20 s in session a: a battery gap, which must not drop a
+    # POI once M_p is not computed
+    bat_a = bat_a[~((bat_a["t"] > T0 + 20.0) & (bat_a["t"] < T0 + 20.5))]
+    pois = pd.concat([straight_pois(np.arange(15.0, 25.0, 0.2), "a"),
+                      straight_pois(np.arange(15.0, 25.0, 0.2), "b", "vegetation")])
+    tables = {"a": {"imu": imu_a, "battery": bat_a}, "b": {"imu": imu_b, "battery": None}}
+    result = compute_labels(pois, CONFIG, lambda s, n: tables[s][n])
+    assert list(result.labels.columns) == ["poi_id", "m_z", "m_omega", "m_z_raw",
+                                           "m_omega_raw"]
+    assert result.metrics == ("m_z", "m_omega")
+    assert len(result.labels) == len(pois) and len(result.dropped) == 0
+    assert result.absent == {"m_p": {"input": "battery", "sessions": ["b"],
+                                     "reason": "no battery table in session b"}}
+    report = result.report()
+    assert report["metrics"] == ["m_z", "m_omega"] and "b" in report["absent"]["m_p"]["reason"]
+    # the labels themselves are those of the IMU alone: sin(8 Hz) of amplitude 1 in b
+    b = result.labels[result.labels["poi_id"].str.startswith("b")]
+    np.testing.assert_allclose(np.expm1(b["m_z_raw"]), 0.5, rtol=0.05)
+    np.testing.assert_allclose(b["m_omega_raw"], 0.05, rtol=1e-9)
+    assert median_by_terrain(result.labels, pois).columns.tolist() == ["pois", "m_z", "m_omega"]
+
+
+def test_with_every_battery_m_p_is_there_and_the_gap_counts_again() -> None:
+    imu, battery = streams(power_w=600.0)
+    gapped = battery[~((battery["t"] > T0 + 20.0) & (battery["t"] < T0 + 20.5))]
+    pois = pd.concat([straight_pois(np.arange(15.0, 25.0, 0.2), "a"),
+                      straight_pois([5.0, 6.0], "b")])
+    tables = {"a": {"imu": imu, "battery": gapped}, "b": {"imu": imu, "battery": battery}}
+    result = compute_labels(pois, CONFIG, lambda s, n: tables[s][n])
+    assert list(result.labels.columns) == list(LABEL_COLUMNS)
+    assert result.metrics == ("m_z", "m_omega", "m_p") and result.absent == {}
+    assert set(result.dropped["reason"]) == {"battery_gap"}
+    np.testing.assert_allclose(result.labels["m_p_raw"], 600.0 * CONFIG.window_s, rtol=1e-6)
+
+
+def test_without_m_p_the_file_has_no_m_p_columns(tmp_path: Path) -> None:
+    imu, _ = streams()
+    result = compute_labels(straight_pois([5.0, 5.2]), CONFIG,
+                            lambda s, n: imu if n == "imu" else None)
+    path = write_labels(result.labels, tmp_path / "labels.parquet")
+    back = pd.read_parquet(path)
+    assert list(back.columns) == ["poi_id", "m_z", "m_omega", "m_z_raw", "m_omega_raw"]
+    assert not any(c.startswith("m_p") for c in back.columns)
+    assert label_metrics(back) == ("m_z", "m_omega")
+    with pytest.raises(LabelError, match="with its \\*_raw column"):
+        write_labels(back.drop(columns="m_z_raw"), tmp_path / "half.parquet")
+
+
+def test_a_session_without_an_imu_is_an_error_naming_it() -> None:
+    _, battery = streams()
+    with pytest.raises(LabelError, match="session s1: no imu table"):
+        compute_labels(straight_pois([5.0]), CONFIG,
+                       lambda s, n: None if n == "imu" else battery)
+
+
+def test_interim_reader_returns_none_for_a_table_ingest_did_not_write(tmp_path: Path) -> None:
+    imu, battery = streams(duration_s=10.0)
+    for session, tables in (("a", {"imu": imu, "battery": battery}), ("b", {"imu": imu})):
+        (tmp_path / session).mkdir()
+        for name, table in tables.items():
+            table.to_parquet(tmp_path / session / f"{name}.parquet")
+    read = interim_reader(tmp_path)
+    assert read("b", "battery") is None
+    pd.testing.assert_frame_equal(read("a", "battery"), battery)
+    result = compute_labels(pd.concat([straight_pois([5.0], "a"), straight_pois([5.0], "b")]),
+                            CONFIG, read)
+    assert result.absent["m_p"]["sessions"] == ["b"]
+
+
+AUTO_PARAMS = {"vibration__band_hz": "auto", "vibration__nperseg": "auto",
+               "vibration__noverlap": "auto"}
+
+
+@pytest.mark.parametrize("imu_hz, f_in, f_above, band_top", [(50.0, 8.0, 23.0, 20.0),
+                                                              (30.0, 5.0, 14.0, 12.0)])
+def test_auto_band_and_segment_follow_the_imu_rate(imu_hz: float, f_in: float, f_above: float,
+                                                   band_top: float) -> None:
+    amplitude = 1.2  # m/s²: a sine's bandpower is A²/2
+    config = with_params(**AUTO_PARAMS)
+    times = np.arange(3.0, 55.0, 0.7)
+    tables = {}
+    for session, f0 in (("in", f_in), ("above", f_above)):
+        imu, battery = streams(imu_hz=imu_hz, az=lambda t, f0=f0: 9.81 + amplitude * np.sin(
+            2 * np.pi * f0 * t + 0.3))
+        tables[session] = (imu, battery)
+    pois = pd.concat([straight_pois(times, "in"), straight_pois(times, "above")])
+    result = compute_labels(pois, config, reader(tables))
+    assert len(result.labels) == len(pois)
+    inside = result.labels["poi_id"].str.startswith("in")
+    np.testing.assert_allclose(result.labels.loc[inside, "m_z_raw"],
+                               np.log1p(amplitude**2 / 2), rtol=0.03)
+    assert np.all(np.expm1(result.labels.loc[~inside, "m_z_raw"]) < 0.01 * amplitude**2 / 2)
+    nperseg = int(np.floor(CONFIG.window_s * imu_hz))  # the samples in one 1.013 s window
+    for session in ("in", "above"):
+        used = result.vibration[session]
+        assert used["rate_hz"] == pytest.approx(imu_hz, rel=1e-5)
+        assert used["band_hz"] == pytest.approx([1.0, band_top], rel=1e-5)
+        assert (used["nperseg"], used["noverlap"]) == (nperseg, nperseg // 2)
+
+
+def test_auto_at_100_hz_is_the_papers_band_with_a_101_sample_segment() -> None:
+    resolved = with_params(**AUTO_PARAMS).vibration.resolve(100.0, CONFIG.window_s)
+    assert resolved.band_hz == (1.0, 30.0)
+    assert (resolved.nperseg, resolved.noverlap) == (101, 50)
+    # explicit values pass through resolve unchanged, and still refuse a rate they do not fit
+    assert CONFIG.vibration.resolve(50.0, CONFIG.window_s) == CONFIG.vibration
+    imu, battery = streams(imu_hz=50.0)
+    with pytest.raises(LabelError, match="Nyquist frequency"):
+        compute_labels(straight_pois([5.0]), CONFIG, reader({"s1": (imu, battery)}))
+    # explicit nperseg, auto overlap: half of it
+    assert with_params(vibration__noverlap="auto").vibration.resolve(
+        100.0, CONFIG.window_s).noverlap == 50
+
+
+def test_explicit_settings_are_reported_per_session_too() -> None:
+    imu, battery = streams()
+    result = compute_labels(straight_pois([5.0]), CONFIG, reader({"s1": (imu, battery)}))
+    assert result.vibration == {"s1": {"rate_hz": pytest.approx(100.0, rel=1e-5),
+                                       "band_hz": [1.0, 30.0], "nperseg": 100, "noverlap": 50}}
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"vibration__band_hz": "automatic"}, "band_hz"),
+    ({"vibration__nperseg": "auto", "vibration__noverlap": -1}, "noverlap"),
+    ({"vibration__nperseg": 3.5}, "nperseg"),
+])
+def test_bad_auto_params_name_the_key(change: dict, match: str) -> None:
+    with pytest.raises(LabelError, match=match):
+        with_params(**change)
+
+
+def test_auto_segment_shorter_than_the_explicit_overlap_is_refused() -> None:
+    config = with_params(vibration__nperseg="auto", vibration__noverlap=40)
+    imu, battery = streams(imu_hz=30.0)  # auto nperseg 30 <= noverlap 40
+    with pytest.raises(LabelError, match="nperseg 30 and noverlap 40"):
+        compute_labels(straight_pois([5.0]), config, reader({"s1": (imu, battery)}))

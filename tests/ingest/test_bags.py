@@ -83,9 +83,14 @@ POWER_MSGS = {
 }
 
 
+IMU_LEVEL = {"mount_rpy_deg": [0.0, 0.0, 0.0], "base_frame": "base_link",
+             "max_gravity_tilt_deg": 20.0}
+
+
 def params(topics: dict, **overrides) -> dict:
     return {"min_speed_mps": 0.2, "gap_factor": 3.0, "backwards_tolerance_s": 0.05,
-            "topics": {k: dict(v) for k, v in topics.items()}, **overrides}
+            "imu": dict(IMU_LEVEL), "topics": {k: dict(v) for k, v in topics.items()},
+            **overrides}
 
 
 # -- synthetic recordings -----------------------------------------------------------------------
@@ -592,7 +597,7 @@ def test_params_are_checked() -> None:
                                   if k != "gap_factor"})
     with pytest.raises(IngestError, match="gap_factor: expected a number >= 1.0"):
         IngestConfig.from_params(params(WARTHOG_TOPICS, gap_factor=0.5))
-    with pytest.raises(IngestError, match=r"roles \['imu'\] cannot be optional"):
+    with pytest.raises(IngestError, match=r"imu: the IMU cannot be optional"):
         IngestConfig.from_params(params({**WARTHOG_TOPICS, "imu": {
             **WARTHOG_TOPICS["imu"], "required": False}}))
 
@@ -625,7 +630,8 @@ def test_the_ingest_notebook_runs_as_its_stage(tmp_path: Path, ros2_session: Pat
                  "figures/ingest_topics.pdf"]}}}))
     section = yaml.safe_load((REPO / "params.yaml").read_text()).get("ingest")
     (root / "params.yaml").write_text(yaml.safe_dump(
-        {"ingest": section or params(WARTHOG_TOPICS), "other": {"x": 1}}))
+        {"data": {"raw_dir": "data/raw"}, "ingest": section or params(WARTHOG_TOPICS),
+         "other": {"x": 1}}))
     shutil.copytree(ros2_session, root / "data" / "raw" / "quarry")
     (root / "data" / "raw" / "calibration").mkdir()  # not a session
     monkeypatch.chdir(tmp_path)

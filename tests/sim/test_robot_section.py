@@ -53,7 +53,7 @@ def test_the_pipeline_knows_the_simulated_marker(robot: RobotConfig) -> None:
 def test_a_bad_robot_section_is_named() -> None:
     with pytest.raises(ParamsError, match=r"robot\.marker must hold exactly"):
         RobotConfig.from_params({**ROBOT, "marker": {"id": 0}})
-    with pytest.raises(ParamsError, match=r"robot\.footprint_m must be 2 numbers"):
+    with pytest.raises(ParamsError, match=r"robot\.footprint_m must be 2 finite numbers"):
         RobotConfig.from_params({**ROBOT, "footprint_m": [1.5]})
     with pytest.raises(ParamsError, match="no ArUco dictionary"):
         RobotConfig.from_params({**ROBOT, "marker": {**ROBOT["marker"], "dictionary": "DICT_X"}})

@@ -2,95 +2,51 @@
 
 The robot stands at rest; a chessboard is laid on the ground in front of it at several placements,
 each taped in base_link (``x_m, y_m`` of the board frame's origin, ``yaw_deg`` of its x axis). In
-every image the board is detected (``cv2.findChessboardCorners`` + ``cv2.cornerSubPix``) and its
-pose solved (``cv2.solvePnP``). A board on the ground fixes the camera's height, roll and pitch on
-its own; x, y and yaw come only from the tape. Since the camera does not move between captures,
-one pose ``T_cam_base`` must explain every board: it is solved jointly, with a small in-plane
-correction per board (x, y, yaw) held to the tape's stated accuracy, so that the images, not the
-tape, decide what they can. Frames are REP 103 (base_link x forward, y left, z up, on the
-ground plane) and the optical frame (z forward, x right, y down); ``T_a_b`` maps points of ``b``
-into ``a``.
+every image the board is detected (:mod:`uavterrain.calib.corners`) and its pose solved
+(``cv2.solvePnP``) through intrinsics either given in a file or calibrated from the same
+captures (:mod:`uavterrain.calib.intrinsics`). A board on the ground fixes the camera's height,
+roll and pitch on its own; x, y and yaw come only from the tape. Since the camera does not move
+between captures, one pose ``T_cam_base`` must explain every board: it is solved jointly, with a
+small in-plane correction per board (x, y, yaw) held to the tape's stated accuracy, so that the
+images, not the tape, decide what they can. Frames are REP 103 (base_link x forward, y left,
+z up, on the ground plane) and the optical frame (z forward, x right, y down); ``T_a_b`` maps
+points of ``b`` into ``a``.
 
-Reads ``data/raw/calibration/`` (``capture.yaml``, ``camera_info.yaml``, images); knows nothing of
+Reads ``data/raw/calibration/`` (``capture.yaml``, the intrinsics file, images); knows nothing of
 the simulator.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
-import yaml
 from scipy.optimize import least_squares
 
+from uavterrain.calib.captures import Capture, CaptureSet, read_capture_image, read_capture_set
+from uavterrain.calib.corners import Board, detect_corners
+from uavterrain.calib.errors import CalibrationError
+from uavterrain.calib.intrinsics import (
+    IntrinsicFit,
+    Intrinsics,
+    calibrate_intrinsics,
+    project,
+    reprojection_rms,
+    solve_board_pose,
+)
+from uavterrain.calib.intrinsics import transform_from_rvec as _transform
 from uavterrain.core.geometry import (
     OPTICAL_FROM_BODY,
     compose_transform,
     rpy_from_rotation,
     se3_inverse,
 )
-from uavterrain.core.params import read_yaml_mapping
 
-CAPTURE_FILE = "capture.yaml"
-
-
-class CalibrationError(ValueError):
-    """A calibration capture folder is unreadable or malformed, or no capture yields a board."""
-
-
-@dataclass(frozen=True)
-class Board:
-    """``cols x rows`` inner corners of ``square_m``; printed face ``thickness_m`` above ground."""
-
-    cols: int
-    rows: int
-    square_m: float
-    thickness_m: float = 0.0
-
-    def corners_board(self) -> np.ndarray:
-        """(cols*rows, 3) inner corners in the board frame (m), detection order ``j*cols + i``."""
-        i, j = np.meshgrid(np.arange(self.cols), np.arange(self.rows))
-        return np.column_stack([(i.ravel() - (self.cols - 1) / 2) * self.square_m,
-                                (j.ravel() - (self.rows - 1) / 2) * self.square_m,
-                                np.zeros(i.size)])
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    """A camera from ROS camera_info: ``(3, 3)`` K, distortion coefficients, image size (px)."""
-
-    name: str
-    width: int
-    height: int
-    K: np.ndarray
-    D: np.ndarray
-    distortion_model: str
-
-
-@dataclass(frozen=True)
-class Capture:
-    """One image (``name`` as capture.yaml lists it) and the board's taped placement."""
-
-    name: str
-    image: Path
-    x_m: float
-    y_m: float
-    yaw_deg: float
-
-
-@dataclass(frozen=True)
-class CaptureSet:
-    """Everything ``capture.yaml`` says; ``*_sigma_*`` is the tape's accuracy (1σ)."""
-
-    folder: Path
-    board: Board
-    intrinsics: Intrinsics
-    captures: tuple[Capture, ...]
-    position_sigma_m: float
-    yaw_sigma_deg: float
+INTRINSICS_MODES = ("given", "calibrate")
 
 
 def board_transform(x_m: float, y_m: float, yaw_deg: float, z_m: float = 0.0) -> np.ndarray:
@@ -112,207 +68,6 @@ def mount_angles(T_base_cam: np.ndarray) -> dict[str, float]:
             "roll_deg": float(roll), "pitch_deg": float(pitch), "yaw_deg": float(yaw)}
 
 
-# -- reading the capture folder ----------------------------------------------------------------
-
-def _load_yaml(path: Path) -> dict[str, Any]:
-    return read_yaml_mapping(path, CalibrationError)
-
-
-def _matrix(doc: dict[str, Any], key: str, path: Path) -> np.ndarray:
-    try:
-        entry = doc[key]
-        data = np.asarray(entry["data"], dtype=np.float64)
-        return data.reshape(int(entry["rows"]), int(entry["cols"]))
-    except (KeyError, TypeError, ValueError) as err:
-        raise CalibrationError(f"{path}: {key} must be {{rows, cols, data}}: {err}") from err
-
-
-def read_camera_info(path: Path) -> Intrinsics:
-    """Intrinsics from a ROS camera_info YAML (camera_calibration_parsers layout)."""
-    path = Path(path)
-    doc = _load_yaml(path)
-    K = _matrix(doc, "camera_matrix", path)
-    D = _matrix(doc, "distortion_coefficients", path).ravel() if "distortion_coefficients" in doc \
-        else np.zeros(5)
-    try:
-        width, height = int(doc["image_width"]), int(doc["image_height"])
-    except (KeyError, TypeError, ValueError) as err:
-        raise CalibrationError(f"{path}: image_width and image_height are required: {err}") from err
-    if K.shape != (3, 3) or not (K[0, 0] > 0 and K[1, 1] > 0) or width < 1 or height < 1:
-        raise CalibrationError(f"{path}: camera_matrix must be 3 x 3 with fx, fy > 0 and a "
-                               f"positive image size, got {K.tolist()} at {width} x {height}")
-    model = str(doc.get("distortion_model", "plumb_bob"))
-    if model not in ("plumb_bob", "rational_polynomial") and np.any(D):
-        raise CalibrationError(f"{path}: distortion model {model!r} is not an OpenCV one")
-    return Intrinsics(str(doc.get("camera_name", "camera")), width, height, K, D, model)
-
-
-def read_capture_set(folder: Path, position_sigma_m: float | None = None,
-                     yaw_sigma_deg: float | None = None) -> CaptureSet:
-    """Parse ``folder/capture.yaml`` and the camera_info it names; every error names the file.
-
-    ``position_sigma_m``/``yaw_sigma_deg`` stand in where ``capture.yaml`` states no tape accuracy.
-    """
-    folder = Path(folder)
-    path = folder / CAPTURE_FILE
-    if not path.is_file():
-        raise CalibrationError(f"no {CAPTURE_FILE} in {folder}: is this a calibration capture?")
-    doc = _load_yaml(path)
-    try:
-        geometry = doc["board"]
-        corners = geometry["inner_corners"]
-        board = Board(int(corners["cols"]), int(corners["rows"]), float(geometry["square_m"]),
-                      float(geometry.get("thickness_m", 0.0)))
-        entries = doc["captures"]
-        captures = tuple(Capture(str(c["image"]), folder / str(c["image"]), float(c["x_m"]),
-                                 float(c["y_m"]), float(c["yaw_deg"])) for c in entries)
-        measurement = doc.get("measurement") or {}
-        sigmas = [measurement.get(key, default) for key, default in
-                  (("position_sigma_m", position_sigma_m), ("yaw_sigma_deg", yaw_sigma_deg))]
-        position_sigma_m, yaw_sigma_deg = (None if v is None else float(v) for v in sigmas)
-        info = folder / str(doc.get("camera_info", "camera_info.yaml"))
-    except (KeyError, TypeError, ValueError, AttributeError) as err:
-        raise CalibrationError(f"{path}: malformed ({type(err).__name__}: {err}); it needs board "
-                               "{inner_corners: {cols, rows}, square_m} and captures "
-                               "[{image, x_m, y_m, yaw_deg}]") from err
-    if board.cols < 2 or board.rows < 2 or not board.square_m > 0:
-        raise CalibrationError(f"{path}: a board needs >= 2 x 2 inner corners and square_m > 0")
-    if (board.cols + board.rows) % 2 == 0:
-        # a 180° turn maps such a board onto itself: its pose, hence the tape, would be ambiguous
-        raise CalibrationError(f"{path}: a {board.cols} x {board.rows} board looks the same turned "
-                               "by 180°; use inner-corner counts of which one is odd, one even")
-    if not captures:
-        raise CalibrationError(f"{path}: lists no captures")
-    if position_sigma_m is None or yaw_sigma_deg is None:
-        raise CalibrationError(f"{path} states no tape accuracy (measurement: "
-                               "{position_sigma_m, yaw_sigma_deg}) and none was given")
-    if not (position_sigma_m > 0 and yaw_sigma_deg > 0):
-        raise CalibrationError(f"{path}: tape accuracy must be > 0, got {position_sigma_m} m, "
-                               f"{yaw_sigma_deg} deg")
-    return CaptureSet(folder, board, read_camera_info(info), captures, position_sigma_m,
-                      yaw_sigma_deg)
-
-
-def read_capture_image(path: Path) -> np.ndarray:
-    """(H, W, 3) uint8 RGB image of a capture."""
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise CalibrationError(f"cannot read calibration image {path} (missing or not an image)")
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-
-
-# -- detection ---------------------------------------------------------------------------------
-
-def canonical_order(gray: np.ndarray, corners: np.ndarray, board: Board) -> np.ndarray | None:
-    """(N, 2) pixels reordered to the board's own numbering, or None if it cannot be told.
-
-    OpenCV may return the grid mirrored or turned by 180°. Seen from above, a face-up board
-    turns from its x axis to its y axis counter-clockwise on the screen, which is a negative
-    shoelace area in pixel coordinates (v down): a positive one is a mirror, undone by reversing
-    the rows. Then the interior squares with ``i + j`` even must be the dark ones; if they are
-    light, the grid is turned by 180° (``cols + rows`` odd makes that test decisive).
-    """
-    g = np.asarray(corners, dtype=np.float64).reshape(board.rows, board.cols, 2)
-    quad = np.array([g[0, 0], g[0, -1], g[-1, -1], g[-1, 0]])
-    area = 0.5 * np.sum(quad[:, 0] * np.roll(quad[:, 1], -1) - np.roll(quad[:, 0], -1) * quad[:, 1])
-    if area > 0:
-        g = g[::-1]
-    centres = 0.25 * (g[:-1, :-1] + g[1:, :-1] + g[:-1, 1:] + g[1:, 1:])
-    values = cv2.remap(gray.astype(np.float32), centres[..., 0].astype(np.float32),
-                       centres[..., 1].astype(np.float32), cv2.INTER_LINEAR)
-    j, i = np.mgrid[0:board.rows - 1, 0:board.cols - 1]
-    even = (i + j) % 2 == 0
-    contrast = float(values[~even].mean() - values[even].mean())
-    spread = float(np.std(values))
-    if spread == 0 or abs(contrast) < 0.5 * spread:
-        return None
-    if contrast < 0:
-        g = g[::-1, ::-1]
-    return g.reshape(-1, 2)
-
-
-def detect_corners(image: np.ndarray, board: Board, upsample_factors: tuple[int, ...] = (2, 3, 1),
-                   subpix_window_frac: float = 0.5) -> np.ndarray | None:
-    """(cols*rows, 2) pixels of the inner corners in the board's numbering, or None.
-
-    Small, slanted squares (a few pixels deep at a distance) defeat the detector's quad finder,
-    so it runs on the image enlarged by each factor in turn until the board is found. The corners
-    are refined on the image at its own scale (:func:`refine_corners`).
-    """
-    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
-    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-    for factor in upsample_factors:
-        big = gray if factor == 1 else cv2.resize(gray, None, fx=factor, fy=factor,
-                                                  interpolation=cv2.INTER_CUBIC)
-        found, corners = cv2.findChessboardCorners(big, (board.cols, board.rows), flags)
-        if found:
-            break
-    else:
-        return None
-    # cv2.resize keeps pixel centres at integers on both grids: x = (X + 0.5) / f - 0.5
-    pts = (corners.reshape(-1, 2).astype(np.float64) + 0.5) / factor - 0.5
-    refined = refine_corners(gray, pts.reshape(board.rows, board.cols, 2), subpix_window_frac)
-    return canonical_order(gray, refined.reshape(-1, 2), board)
-
-
-def refine_corners(gray: np.ndarray, grid: np.ndarray, window_frac: float) -> np.ndarray:
-    """(rows, cols, 2) pixels refined by ``cv2.cornerSubPix``, each with its own window.
-
-    A board on the ground is seen at grazing angles: its far squares are a few pixels deep and
-    sheared, its near ones tens of pixels, so one window size would either take in a far
-    corner's neighbouring edges or starve a near one. Each corner's half-window is
-    ``window_frac`` of the smaller height of its local square (the distance between opposite
-    edges of the parallelogram spanned by its grid steps), at least 2 px (a 5 x 5 window).
-    """
-    rows, cols = grid.shape[:2]
-    # grid steps along i and j at every corner (one-sided at the borders)
-    step_i = np.gradient(grid, axis=1)
-    step_j = np.gradient(grid, axis=0)
-    area = np.abs(step_i[..., 0] * step_j[..., 1] - step_i[..., 1] * step_j[..., 0])
-    height = area / np.maximum(np.maximum(np.linalg.norm(step_i, axis=2),
-                                          np.linalg.norm(step_j, axis=2)), 1e-9)
-    win = np.maximum(2, np.floor(window_frac * height)).astype(int).ravel()
-    pts = grid.reshape(-1, 2).astype(np.float32)
-    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-4)
-    for w in np.unique(win):
-        sel = win == w
-        pts[sel] = cv2.cornerSubPix(gray, pts[sel].reshape(-1, 1, 2).copy(), (int(w), int(w)),
-                                    (-1, -1), criteria).reshape(-1, 2)
-    return pts.reshape(rows, cols, 2).astype(np.float64)
-
-
-def solve_board_pose(corners_px: np.ndarray, board: Board,
-                     intrinsics: Intrinsics) -> tuple[np.ndarray, float]:
-    """(4, 4) ``T_cam_board`` and the RMS reprojection error (px) of one detected board."""
-    obj = board.corners_board()
-    img = np.asarray(corners_px, dtype=np.float64).reshape(-1, 1, 2)
-    ok, rvec, tvec = cv2.solvePnP(obj, img, intrinsics.K, intrinsics.D, flags=cv2.SOLVEPNP_IPPE)
-    if not ok:
-        raise CalibrationError("solvePnP found no pose for a detected board")
-    rvec, tvec = cv2.solvePnPRefineLM(obj, img, intrinsics.K, intrinsics.D, rvec, tvec)
-    return _transform(rvec, tvec), reprojection_rms(obj, corners_px, _transform(rvec, tvec),
-                                                    intrinsics)
-
-
-def _transform(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
-    return compose_transform(cv2.Rodrigues(np.asarray(rvec, np.float64))[0], np.ravel(tvec))
-
-
-def project(points: np.ndarray, T_cam_x: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
-    """(N, 2) pixels of (N, 3) points of frame x, through OpenCV's camera model."""
-    rvec = cv2.Rodrigues(np.asarray(T_cam_x, np.float64)[:3, :3])[0]
-    uv, _ = cv2.projectPoints(np.asarray(points, np.float64), rvec, T_cam_x[:3, 3],
-                              intrinsics.K, intrinsics.D)
-    return uv.reshape(-1, 2)
-
-
-def reprojection_rms(points: np.ndarray, corners_px: np.ndarray, T_cam_x: np.ndarray,
-                     intrinsics: Intrinsics) -> float:
-    """RMS distance (px) between (N, 2) ``corners_px`` and the projections of (N, 3) points."""
-    d = project(points, T_cam_x, intrinsics) - np.asarray(corners_px).reshape(-1, 2)
-    return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
-
-
 # -- the joint solve ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -324,7 +79,9 @@ class Settings:
     """
 
     upsample_factors: tuple[int, ...] = (2, 3, 1)
-    subpix_window_frac: float = 0.5
+    subpix_window_spacing_frac: float = 0.3
+    subpix_min_window_px: int = 3
+    intrinsics: str = "given"
     max_board_rms_px: float = 1.0
     min_captures: int = 3
     tape_position_sigma_m: float = 0.005
@@ -338,11 +95,24 @@ class Settings:
             raise CalibrationError(f"params calibration: unknown keys {unknown}, missing keys "
                                    f"{missing}; expected {sorted(known)}")
         values = dict(section)
-        if "upsample_factors" in values:
+        try:
             values["upsample_factors"] = tuple(int(f) for f in values["upsample_factors"])
+            values["subpix_min_window_px"] = int(values["subpix_min_window_px"])
+            values["subpix_window_spacing_frac"] = float(values["subpix_window_spacing_frac"])
+        except (TypeError, ValueError) as err:
+            raise CalibrationError(f"params calibration: {err}") from err
         settings = cls(**values)
         if not settings.upsample_factors or min(settings.upsample_factors) < 1:
             raise CalibrationError("params calibration.upsample_factors must be integers >= 1")
+        # beyond 1/sqrt(2) the window's corners reach the next grid line whatever the floor
+        if not 0 < settings.subpix_window_spacing_frac <= 0.7:
+            raise CalibrationError("params calibration.subpix_window_spacing_frac must be in "
+                                   f"(0, 0.7], got {settings.subpix_window_spacing_frac}")
+        if settings.subpix_min_window_px < 1:
+            raise CalibrationError("params calibration.subpix_min_window_px must be >= 1")
+        if settings.intrinsics not in INTRINSICS_MODES:
+            raise CalibrationError(f"params calibration.intrinsics must be one of "
+                                   f"{INTRINSICS_MODES}, got {settings.intrinsics!r}")
         return settings
 
 
@@ -370,6 +140,7 @@ class CalibrationResult:
     standard_error: dict[str, float]
     views: list[BoardView]
     skipped: list[dict[str, str]]
+    intrinsic_fit: IntrinsicFit | None = None   # set where the intrinsics were calibrated
 
 
 def _board_residuals(theta: np.ndarray, views: list[BoardView], board: Board,
@@ -398,6 +169,8 @@ def _mount_vector(theta6: np.ndarray) -> np.ndarray:
 def solve_extrinsics(views: list[BoardView], captures: CaptureSet) -> CalibrationResult:
     """Joint ``T_base_cam`` over all boards (see the module docstring), with formal errors."""
     board, intr = captures.board, captures.intrinsics
+    if intr is None:
+        raise CalibrationError(f"{captures.folder}: no intrinsics to solve the extrinsics with")
     obj = board.corners_board()
     tape = [board_transform(v.capture.x_m, v.capture.y_m, v.capture.yaw_deg, board.thickness_m)
             for v in views]
@@ -441,34 +214,63 @@ def solve_extrinsics(views: list[BoardView], captures: CaptureSet) -> Calibratio
                              {k: float(v) for k, v in zip(MOUNT_KEYS, se)}, views, [])
 
 
+def _detect_all(captures: CaptureSet, settings: Settings
+                ) -> tuple[list[tuple[Capture, np.ndarray]], list[dict[str, str]], tuple[int, int]]:
+    """Corners of every capture whose board is found, the skipped ones, and the image size."""
+    intr, found, skipped, size = captures.intrinsics, [], [], None
+    for capture in captures.captures:
+        image = read_capture_image(capture.image)
+        shape = (image.shape[1], image.shape[0])
+        expected = (intr.width, intr.height) if intr is not None else size
+        if expected is not None and shape != expected:
+            source = captures.intrinsics_file if intr is not None else "the first capture"
+            raise CalibrationError(f"{capture.image} is {shape[0]} x {shape[1]} px; {source} "
+                                   f"says {expected[0]} x {expected[1]}")
+        size = shape
+        corners = detect_corners(image, captures.board, settings.upsample_factors,
+                                 settings.subpix_window_spacing_frac,
+                                 settings.subpix_min_window_px)
+        if corners is None:
+            skipped.append({"image": capture.name, "reason": "chessboard not found (or its "
+                                                             "orientation could not be told)"})
+        else:
+            found.append((capture, corners))
+    assert size is not None  # read_capture_set refuses an empty capture list
+    return found, skipped, size
+
+
 def calibrate(folder: Path, settings: Settings = Settings()) -> CalibrationResult:
     """Read ``folder``, detect every board, solve ``T_base_cam``; skipped captures are reported.
 
-    A capture whose board is not found, cannot be oriented, or fits its own pose worse than
-    ``max_board_rms_px`` is skipped (named, with the reason); fewer than ``min_captures`` used
-    captures is an error.
+    With ``settings.intrinsics == "calibrate"`` the camera is first calibrated
+    (:func:`~uavterrain.calib.intrinsics.calibrate_intrinsics`) from every capture whose board
+    was found, and the extrinsics are solved through the result. A capture whose board is not
+    found, cannot be oriented, or fits its own pose worse than ``max_board_rms_px`` is skipped
+    (named, with the reason); fewer than ``min_captures`` used captures is an error.
     """
-    captures = read_capture_set(folder, settings.tape_position_sigma_m, settings.tape_yaw_sigma_deg)
-    intr, board = captures.intrinsics, captures.board
-    views, skipped = [], []
-    for capture in captures.captures:
-        image = read_capture_image(capture.image)
-        if image.shape[:2] != (intr.height, intr.width):
-            raise CalibrationError(f"{capture.image} is {image.shape[1]} x {image.shape[0]} px; "
-                                   f"camera_info says {intr.width} x {intr.height}")
-        corners = detect_corners(image, board, settings.upsample_factors,
-                                 settings.subpix_window_frac)
-        name = capture.name
-        if corners is None:
-            skipped.append({"image": name, "reason": "chessboard not found (or its orientation "
-                                                     "could not be told)"})
-            continue
-        T_cam_board, rms = solve_board_pose(corners, board, intr)
+    captures = read_capture_set(folder, settings.tape_position_sigma_m,
+                                settings.tape_yaw_sigma_deg, settings.intrinsics)
+    found, skipped, (width, height) = _detect_all(captures, settings)
+    fit = None
+    if captures.intrinsics is None:
+        try:
+            fit = calibrate_intrinsics([c for _, c in found], captures.board, width, height,
+                                       tuple(capture.name for capture, _ in found))
+        except CalibrationError as err:
+            raise CalibrationError(f"{captures.folder}: {err}") from err
+        captures = dataclasses.replace(captures, intrinsics=fit.intrinsics)
+    intr: Intrinsics = captures.intrinsics  # type: ignore[assignment]
+    views = []
+    for capture, corners in found:
+        T_cam_board, rms = solve_board_pose(corners, captures.board, intr)
         if rms > settings.max_board_rms_px:
-            skipped.append({"image": name, "reason": f"board pose residual {rms:.2f} px > "
-                            f"max_board_rms_px {settings.max_board_rms_px}"})
+            skipped.append({"image": capture.name, "reason": f"board pose residual {rms:.2f} px "
+                            f"> max_board_rms_px {settings.max_board_rms_px}"})
             continue
         views.append(BoardView(capture, corners, T_cam_board, rms))
+    # the listed order, whatever the order of the two kinds of skip
+    order = {c.name: k for k, c in enumerate(captures.captures)}
+    skipped.sort(key=lambda s: order[s["image"]])
     if len(views) < max(1, settings.min_captures):
         reasons = "; ".join(f"{s['image']}: {s['reason']}" for s in skipped) or "none skipped"
         raise CalibrationError(f"{captures.folder}: {len(views)} usable captures of "
@@ -476,60 +278,5 @@ def calibrate(folder: Path, settings: Settings = Settings()) -> CalibrationResul
                                f"{settings.min_captures} ({reasons})")
     result = solve_extrinsics(views, captures)
     result.skipped = skipped
+    result.intrinsic_fit = fit
     return result
-
-
-# -- reporting ---------------------------------------------------------------------------------
-
-def spread(result: CalibrationResult) -> dict[str, dict[str, float]]:
-    """Mean, std, min and max over the used captures of each per-capture mount estimate."""
-    table = np.array([[mount_angles(v.T_base_cam)[k] for k in MOUNT_KEYS] for v in result.views])
-    return {k: {"mean": float(col.mean()), "std": float(col.std(ddof=1)) if len(col) > 1 else 0.0,
-                "min": float(col.min()), "max": float(col.max())}
-            for k, col in zip(MOUNT_KEYS, table.T)}
-
-
-def calibration_document(result: CalibrationResult, source: str) -> dict[str, Any]:
-    """What ``data/calibration.yaml`` holds: extrinsics, intrinsics, errors, captures used."""
-    intr, n = result.captures.intrinsics, len(result.views[0].corners_px)
-    squared = [v.rms_px ** 2 for v in result.views]
-    r = lambda x: round(float(x), 6)  # noqa: E731 - one rounding rule for the whole document
-    return {
-        "source": source,
-        # full precision: rounding would leave the rotation visibly non-orthonormal
-        "T_base_cam": [[float(x) for x in row] for row in result.T_base_cam],
-        "frames": {"parent": "base_link (REP 103, on the ground plane)",
-                   "child": "camera optical frame (z forward, x right, y down)",
-                   "meaning": "p_base = T_base_cam @ p_cam"},
-        "mount": {k: r(v) for k, v in mount_angles(result.T_base_cam).items()},
-        "mount_standard_error": {k: r(v) for k, v in result.standard_error.items()},
-        "mount_tape_only": {k: r(v) for k, v in mount_angles(result.T_base_cam_tape).items()},
-        "angles": "roll, pitch, yaw (deg, REP 103, pitch > 0 looks down) of the frame with x "
-                  "along the optical axis and z up; height_m = camera centre above the ground",
-        "intrinsics": {"camera_name": intr.name, "image_width": intr.width,
-                       "image_height": intr.height,
-                       "camera_matrix": [[float(x) for x in row] for row in intr.K],
-                       "distortion_model": intr.distortion_model,
-                       "distortion_coefficients": [r(x) for x in intr.D]},
-        "reprojection_rms_px": {"overall": r(np.sqrt(np.mean(squared))),
-                                "pixel_sigma_px": r(result.pixel_sigma_px)},
-        "per_capture": [{"image": v.capture.name,
-                         "corners": n, "rms_px": r(v.rms_px), "board_rms_px": r(v.board_rms_px),
-                         "tape_correction": dict(zip(("x_m", "y_m", "yaw_deg"),
-                                                     (r(c) for c in v.correction))),
-                         **{k: r(x) for k, x in mount_angles(v.T_base_cam).items()}}
-                        for v in result.views],
-        "spread": {k: {s: r(x) for s, x in d.items()} for k, d in spread(result).items()},
-        "captures": {"listed": len(result.captures.captures), "used": len(result.views),
-                     "skipped": len(result.skipped), "skipped_files": list(result.skipped)},
-    }
-
-
-def write_calibration(result: CalibrationResult, path: Path, source: str) -> Path:
-    """Write :func:`calibration_document` as YAML to ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = yaml.safe_dump(calibration_document(result, source), sort_keys=False,
-                          default_flow_style=None, width=100)
-    path.write_text(text, encoding="utf-8")
-    return path

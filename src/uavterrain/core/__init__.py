@@ -9,6 +9,7 @@ from uavterrain.core.atomic import (
 from uavterrain.core.contracts import (
     METRICS,
     VIEWS,
+    present_metrics,
     require_columns,
 )
 from uavterrain.core.errors import (
@@ -159,6 +160,7 @@ __all__ = [
     "read_number",
     "read_value",
     "read_yaml_mapping",
+    "present_metrics",
     "require_columns",
     "require_current_or_recompute",
     "require_keys",

@@ -28,3 +28,25 @@ def require_columns(table: Any, columns: Iterable[str], what: str,
     missing = [c for c in columns if c not in table.columns]
     if missing:
         raise error(f"{what} lacks columns {missing} (has {list(table.columns)})")
+
+
+def present_metrics(columns: Iterable[str], what: str, error: type[Exception]
+                    ) -> tuple[str, ...]:
+    """The :data:`METRICS` a labels table's ``columns`` hold, in that order.
+
+    The labels stage leaves out a metric whose input some session lacks (M_p without a battery
+    table), so every consumer takes its list from here, never from :data:`METRICS`. A metric
+    must come with its ``*_raw`` column where the table has raw columns at all; none is an
+    ``error``.
+
+    >>> present_metrics(["poi_id", "m_z", "m_omega", "m_z_raw", "m_omega_raw"], "labels", KeyError)
+    ('m_z', 'm_omega')
+    """
+    columns = set(columns)
+    metrics = tuple(m for m in METRICS if m in columns)
+    has_raw = any(f"{m}_raw" in columns for m in METRICS)
+    half = [m for m in METRICS if has_raw and ((m in columns) != (f"{m}_raw" in columns))]
+    if half or not metrics:
+        raise error(f"{what}: expected each of {list(METRICS)} with its *_raw column or neither, "
+                    f"and at least one, got {sorted(columns)}")
+    return metrics

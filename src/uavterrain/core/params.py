@@ -8,6 +8,7 @@ DVC does not track for it.
 from __future__ import annotations
 
 import copy
+import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -139,6 +140,21 @@ def read_number(section: Any, key: str, where: str, *, low: float | None = 0.0,
     if high is not None and value > high:
         raise error(f"params {where}.{key} must be <= {high}, got {value!r}")
     return int(value) if integer else float(value)
+
+
+def read_vector(section: Any, key: str, where: str, size: int,
+                error: type[Exception] = ParamsError) -> tuple[float, ...]:
+    """``section[key]`` as ``size`` finite numbers, e.g. a position or roll-pitch-yaw angles.
+
+    >>> read_vector({"rpy_deg": [90, 0, 0]}, "rpy_deg", "ingest.imu", 3)
+    (90.0, 0.0, 0.0)
+    """
+    value = read_value(section, key, where, error)
+    if (not isinstance(value, (list, tuple)) or len(value) != size
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                       and math.isfinite(v) for v in value)):
+        raise error(f"params {where}.{key} must be {size} finite numbers, got {value!r}")
+    return tuple(float(v) for v in value)
 
 
 def read_choice(section: Any, key: str, where: str, options: tuple[str, ...],

@@ -60,8 +60,33 @@ def data_dir(root: Path | None = None) -> Path:
     return project_path("data", root=root)
 
 
+#: where the ``simulate`` stage writes its recordings (a DVC output: never put your own there)
+SIMULATED_RAW_DIR = "data/raw"
+
+
 def raw_dir(root: Path | None = None) -> Path:
-    return project_path("data", "raw", root=root)
+    """The recordings every stage reads: params.yaml's ``data.raw_dir``, from the root.
+
+    ``data/raw`` is the simulator's; a lab's own live where no stage writes (``data/recordings``).
+    """
+    from uavterrain.core.params import ParamsError, read_yaml_mapping  # params imports paths
+
+    params_file = project_path("params.yaml", root=root)
+    section = read_yaml_mapping(params_file).get("data")
+    value = section.get("raw_dir") if isinstance(section, dict) else None
+    if not (isinstance(value, str) and value.strip()):
+        raise ParamsError(f"{params_file}: data.raw_dir must name the recordings folder "
+                          f"(relative to the project root), got {value!r}")
+    folder = Path(value.strip())
+    if folder.is_absolute() or ".." in folder.parts:
+        raise ParamsError(f"{params_file}: data.raw_dir must lie inside the project (DVC tracks "
+                          f"it there), got {value!r}")
+    return project_path(folder, root=root)
+
+
+def reads_simulation(root: Path | None = None) -> bool:
+    """True when the stages read the simulator's recordings (``data.raw_dir: data/raw``)."""
+    return raw_dir(root) == project_path(SIMULATED_RAW_DIR, root=root)
 
 
 def figures_dir(root: Path | None = None) -> Path:

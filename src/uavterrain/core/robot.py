@@ -9,30 +9,23 @@ for the simulated Warthog, and a lab with another robot edits only this section.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import cv2
 
-from uavterrain.core.params import ParamsError, read_number, require_keys
+from uavterrain.core import paths
+from uavterrain.core.params import ParamsError, read_number, read_vector, require_keys
 
 WHERE = "robot"
-
-
-def _vector(section: Mapping[str, Any], key: str, size: int, where: str) -> tuple[float, ...]:
-    value = section[key]
-    if (not isinstance(value, (list, tuple)) or len(value) != size
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
-        raise ParamsError(f"params {where}.{key} must be {size} numbers, got {value!r}")
-    return tuple(float(v) for v in value)
 
 
 @dataclass(frozen=True)
 class RoofMarker:
     """The ArUco marker lying flat on the robot's roof, as the drone sees it."""
 
-    dictionary: str                 # a cv2.aruco predefined dictionary name, e.g. DICT_4X4_50
+    dictionary: str                 # a cv2.aruco predefined name (DICT_4X4_50), or a dictionary
+                                    # file (OpenCV's format) relative to the project root
     id: int
     side_m: float                   # black square, border included
     height_m: float                 # marker plane above the ground with the robot at rest
@@ -43,13 +36,17 @@ class RoofMarker:
     def from_params(cls, section: Any, where: str = f"{WHERE}.marker") -> RoofMarker:
         m = require_keys(section, ("dictionary", "id", "side_m", "height_m", "xy_m", "yaw_deg"),
                          where)
-        if not hasattr(cv2.aruco, str(m["dictionary"])):
-            raise ParamsError(f"params {where}.dictionary: no ArUco dictionary "
-                              f"{m['dictionary']!r}")
+        name = str(m["dictionary"])
+        # a file's content is read (and checked) where markers are detected: uavterrain.sync
+        if not (name.startswith("DICT_") and hasattr(cv2.aruco, name)) \
+                and not paths.project_path(name).is_file():
+            raise ParamsError(f"params {where}.dictionary: no ArUco dictionary {name!r}: neither "
+                              f"a cv2.aruco predefined name nor a file "
+                              f"({paths.project_path(name)})")
         return cls(str(m["dictionary"]),
                    read_number(m, "id", where, low=0, strict_low=False, integer=True),
                    read_number(m, "side_m", where), read_number(m, "height_m", where),
-                   _vector(m, "xy_m", 2, where),  # type: ignore[arg-type]
+                   read_vector(m, "xy_m", where, 2),  # type: ignore[arg-type]
                    math.radians(read_number(m, "yaw_deg", where, low=None)))
 
 
@@ -76,8 +73,8 @@ class RobotConfig:
         (1.52, 0.35)
         """
         r = require_keys(section, ("footprint_m", "imu_position_m", "marker"), WHERE)
-        footprint = _vector(r, "footprint_m", 2, WHERE)
+        footprint = read_vector(r, "footprint_m", WHERE, 2)
         if min(footprint) <= 0:
             raise ParamsError(f"params {WHERE}.footprint_m must be positive, got {footprint}")
-        return cls(footprint, _vector(r, "imu_position_m", 3, WHERE),  # type: ignore[arg-type]
+        return cls(footprint, read_vector(r, "imu_position_m", WHERE, 3),  # type: ignore[arg-type]
                    RoofMarker.from_params(r["marker"]))

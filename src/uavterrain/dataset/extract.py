@@ -7,7 +7,8 @@ frame index or camera_info; a calibration file without ``T_base_cam``; ground fr
 than camera_info says. Counted in ``summary.json`` and skipped: ground frames that do not decode
 (the index's ``ok``) or fall outside the RTK or attitude span; drone frames outside the RTK span
 or without the marker; views out of frame or on the robot's body; a session's drone video when
-the clock synchronisation failed or there is no video (with the reason).
+the clock synchronisation failed or there is no video (with the reason); a session's ground
+camera when the bag had none (``skipped``, with the reason).
 """
 
 from __future__ import annotations
@@ -114,8 +115,15 @@ def read_ground_camera(session: str, interim_dir: Path, T_base_cam: np.ndarray
 
 
 def _session_ugv(source: SessionSource, stage: StagePaths, config: PatchesConfig,
-                 track: RobotTrack, pois: pd.DataFrame, T_base_cam: np.ndarray,
+                 track: RobotTrack, pois: pd.DataFrame, T_base_cam: np.ndarray | None,
                  store: PatchStore) -> dict[str, Any]:
+    folder = stage.interim_dir / source.name
+    if not any((folder / f).is_file() for f in ("camera_frames.parquet", "camera_info.parquet")):
+        return {"skipped": "no ground camera: the bag has no ground_camera or camera_info topic",
+                "views": 0}
+    if T_base_cam is None:
+        raise PatchError(f"session {source.name} has ground camera frames but there is no "
+                         f"{stage.calibration}; run the calibration stage")
     camera, index = read_ground_camera(source.name, stage.interim_dir, T_base_cam)
     try:
         attitude = read_attitude(source.name, stage.attitude_dir)
@@ -187,7 +195,8 @@ def extract_patches(section: Mapping[str, Any], marker: Mapping[str, Any],
         raise PatchError(str(err)) from err
     if not sources:
         raise PatchError(f"no session of {stage.raw_dir} is ingested into {stage.interim_dir}")
-    T_base_cam = read_extrinsics(stage.calibration)
+    # a campaign without a ground camera has no calibration to read
+    T_base_cam = read_extrinsics(stage.calibration) if stage.calibration.is_file() else None
     tracks, tables = {}, []
     for source in sources:
         try:

@@ -40,6 +40,8 @@ import pandas as pd
 from scipy import ndimage
 
 from uavterrain.dataset.errors import DatasetError
+from uavterrain.ingest.errors import IngestError
+from uavterrain.ingest.motion import read_odometry, read_position
 
 POI_COLUMNS = ("poi_id", "session", "terrain", "t", "x", "y", "heading", "run", "s_m")
 #: the smallest RTK sigma assumed for a course fit, m (a stated 0 would give infinite weight)
@@ -282,14 +284,21 @@ def make_pois(session: str, terrain: str, track: RobotTrack, config: PoiConfig) 
 
 
 def read_session_track(session: str, interim_dir: Path, config: PoiConfig) -> RobotTrack:
-    """:func:`build_robot_track` of a session's ingested tables under ``interim_dir``."""
-    tables = {}
-    for name in ("rtk", "wheel_odom", "imu"):
-        path = Path(interim_dir) / session / f"{name}.parquet"
-        if not path.is_file():
-            raise PoiError(f"session {session}: no {name} table at {path}; run the ingest stage")
-        tables[name] = pd.read_parquet(path)
+    """:func:`build_robot_track` of a session's ingested tables under ``interim_dir``.
+
+    Position and odometry come from whichever sources the bag had
+    (:mod:`uavterrain.ingest.motion`): RTK or NavSatFix, else dead reckoning; wheel odometry,
+    else the position track's speed and the gyro's yaw rate.
+    """
+    imu_path = Path(interim_dir) / session / "imu.parquet"
+    if not imu_path.is_file():
+        raise PoiError(f"session {session}: no imu table at {imu_path}; run the ingest stage")
     try:
-        return build_robot_track(tables["rtk"], tables["wheel_odom"], tables["imu"], config)
+        position = read_position(session, interim_dir)
+        odometry = read_odometry(session, interim_dir)
+    except IngestError as err:
+        raise PoiError(str(err)) from err
+    try:
+        return build_robot_track(position, odometry, pd.read_parquet(imu_path), config)
     except PoiError as err:
         raise PoiError(f"session {session}: {err}") from err

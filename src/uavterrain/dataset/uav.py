@@ -65,6 +65,7 @@ from uavterrain.sync import (
     make_marker_detector,
     marker_perimeter_px,
 )
+from uavterrain.sync.marker import read_marker_dictionary
 
 #: the image's y axis points down: (u, v) -> (u, -v) makes the image frame ENU-handed
 FLIP = np.diag([1.0, -1.0])
@@ -190,7 +191,7 @@ def align_marker_pattern(linear: np.ndarray, corners_px: np.ndarray, dictionary:
     modules = marker_modules(dictionary)
     cell_px = float(np.mean(np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1))) / modules
     pattern = cv2.aruco.generateImageMarker(
-        cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary)), marker_id,
+        read_marker_dictionary(dictionary), marker_id,
         modules * texels, borderBits=1).astype(np.float32) / 255.0
     pattern = np.pad(pattern, texels // 2, constant_values=1.0)
     size = max(8, round((modules + 1) * cell_px))
@@ -344,7 +345,7 @@ def iter_rgb_frames(path: Path) -> Iterator[np.ndarray]:
 
 def marker_modules(dictionary: str) -> int:
     """Cells across a marker of an ArUco dictionary: its bits plus a one-cell border each side."""
-    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary)).markerSize + 2
+    return read_marker_dictionary(dictionary).markerSize + 2
 
 
 def locate_marker(gray: np.ndarray, detector: cv2.aruco.ArucoDetector,

@@ -51,6 +51,17 @@ from uavterrain.core import paths
 from uavterrain.core.atomic import staged_folder
 from uavterrain.ingest.errors import IngestError
 from uavterrain.ingest.frames import FrameError, decode_frame
+from uavterrain.ingest.motion import motion_sources, track_odometry
+from uavterrain.ingest.mount import (
+    TF_STATIC_TOPIC,
+    MountConfig,
+    MountError,
+    check_gravity,
+    rotate_imu_table,
+    rotation_from_rpy_deg,
+    rotation_from_tf,
+    rpy_deg_from_rotation,
+)
 from uavterrain.ingest.report import SessionReport, TopicReport, combine_reports, write_json_atomic
 from uavterrain.ingest.role_tables import RoleCollector, RoleTableError
 from uavterrain.ingest.sessions import (
@@ -78,6 +89,8 @@ __all__ = ["CameraFrames", "IngestConfig", "IngestError", "SessionSource", "disc
            "session_source", "write_session_tables"]
 
 PROPRIOCEPTION_ROLES = ("imu", "battery", "wheel_odom", "rtk")
+#: the one role every session must have; a source of position (rtk or wheel_odom) is the other
+REQUIRED_ROLES = ("imu",)
 #: role -> table file name (without .parquet)
 TABLE_OF_ROLE = {"imu": "imu", "battery": "battery", "wheel_odom": "wheel_odom", "rtk": "rtk",
                  "camera_info": "camera_info", "ground_camera": "camera_frames"}
@@ -92,10 +105,11 @@ class IngestConfig:
     min_speed_mps: float          # wheel speed a session must exceed somewhere, else "no motion"
     gap_factor: float             # a gap: a stamp interval > gap_factor x the median interval
     backwards_tolerance_s: float  # a header stamp stepping back more than this is an error
+    imu: MountConfig              # the IMU's mount in base_link and the gravity check
 
     @classmethod
     def from_params(cls, section: Mapping[str, Any]) -> IngestConfig:
-        keys = ("topics", "min_speed_mps", "gap_factor", "backwards_tolerance_s")
+        keys = ("topics", "imu", "min_speed_mps", "gap_factor", "backwards_tolerance_s")
         unknown = sorted(set(section) - set(keys))
         missing = [k for k in keys if k not in section]
         if unknown or missing:
@@ -109,11 +123,16 @@ class IngestConfig:
                 raise IngestError(f"params ingest.{key}: expected a number >= {low}, "
                                   f"got {value!r}")
             numbers[key] = float(value)
-        topics = parse_topic_map(section["topics"], PROPRIOCEPTION_ROLES)
-        optional = [r for r in PROPRIOCEPTION_ROLES if not topics[r].required]
-        if optional:
-            raise IngestError(f"params ingest.topics: roles {optional} cannot be optional")
-        return cls(topics, **numbers)
+        topics = parse_topic_map(section["topics"], REQUIRED_ROLES)
+        if not topics["imu"].required:
+            raise IngestError("params ingest.topics.imu: the IMU cannot be optional: every "
+                              "label and the attitude come from it")
+        if not {"rtk", "wheel_odom"} & set(topics):
+            raise IngestError("params ingest.topics: map a source of position: rtk (RTK "
+                              "odometry or NavSatFix) or wheel_odom (dead reckoning)")
+        if not isinstance(section["imu"], Mapping):
+            raise IngestError(f"params ingest.imu: expected a mapping, got {section['imu']!r}")
+        return cls(topics, imu=MountConfig.from_params(section["imu"]), **numbers)
 
 
 def _mapped_connections(reader: AnyReader, source: SessionSource,
@@ -151,13 +170,20 @@ def read_session(source: SessionSource, config: IngestConfig
                       for role in connections}
         by_connection = {id(c): collectors[role] for role, cs in connections.items() for c in cs}
         mapped_topics = {topics[role].topic for role in connections}
-        unmapped = {c.topic: c.msgtype for c in reader.connections if c.topic not in mapped_topics}
-        selected = [c for cs in connections.values() for c in cs]
+        tf_static = [c for c in reader.connections if c.topic == TF_STATIC_TOPIC] \
+            if config.imu.mount_rpy_deg is None else []
+        unmapped = {c.topic: c.msgtype for c in reader.connections
+                    if c.topic not in mapped_topics and c not in tf_static}
+        selected = [c for cs in connections.values() for c in cs] + tf_static
+        transforms: list[Any] = []
         connection, receive_ns = None, None
         try:
             for connection, receive_ns, raw in reader.messages(connections=selected):
-                by_connection[id(connection)].add(receive_ns,
-                                                  reader.deserialize(raw, connection.msgtype))
+                message = reader.deserialize(raw, connection.msgtype)
+                if connection.topic == TF_STATIC_TOPIC:
+                    transforms.extend(message.transforms)
+                    continue
+                by_connection[id(connection)].add(receive_ns, message)
         except RoleTableError as err:
             raise IngestError(str(err), session=name, topic=connection.topic,
                               stamp_ns=err.stamp_ns if err.stamp_ns is not None else receive_ns
@@ -186,7 +212,18 @@ def read_session(source: SessionSource, config: IngestConfig
         origin = used_origin or origin
         tables[TABLE_OF_ROLE[role]] = table
         reports.append(report)
-    _check_motion(tables["wheel_odom"], name, topics["wheel_odom"].topic, config.min_speed_mps)
+    mount = _mount_imu(tables, collectors["imu"].frame_id, transforms, source, config)
+    try:
+        sources = motion_sources(tables, next(iter(topics["rtk"].fields), None)
+                                 if "rtk" in tables else None)
+    except IngestError as err:
+        raise IngestError(str(err), session=name, path=source.bag_paths[0]) from err
+    if "wheel_odom" in tables:
+        _check_motion(tables["wheel_odom"], name, topics["wheel_odom"].topic,
+                      config.min_speed_mps)
+    else:
+        _check_motion(track_odometry(tables["rtk"], tables["imu"]), name, topics["rtk"].topic,
+                      config.min_speed_mps)
     bag_bytes = sum(f.stat().st_size for p in source.bag_paths
                     for f in ([p] if p.is_file() else p.rglob("*")) if f.is_file())
     meta = {k: (v if isinstance(v, (str, int, float, bool)) or v is None else str(v))
@@ -199,8 +236,35 @@ def read_session(source: SessionSource, config: IngestConfig
             **origin._asdict(),
             "source": "session.yaml" if source.enu_origin is not None else "first fix"},
         topics=reports, unmapped_topics=unmapped,
-        tables={k: len(v) for k, v in tables.items()})
+        tables={k: len(v) for k, v in tables.items()}, imu_mount=mount,
+        motion_sources=sources)
     return tables, report
+
+
+def _mount_imu(tables: dict[str, pd.DataFrame], imu_frame: str, transforms: list[Any],
+               source: SessionSource, config: IngestConfig) -> dict[str, Any]:
+    """Rotate ``tables["imu"]`` into base_link and check gravity; the report's ``imu_mount``."""
+    topic, bag = config.topics["imu"].topic, str(source.bag_paths[0])
+    if config.imu.mount_rpy_deg is not None:
+        R, origin = rotation_from_rpy_deg(config.imu.mount_rpy_deg), "params"
+    else:
+        if not imu_frame:
+            raise MountError("ingest.imu.mount_rpy_deg is tf_static, but the IMU messages "
+                             "carry no header.frame_id", session=source.name, topic=topic)
+        try:
+            R = rotation_from_tf(transforms, config.imu.base_frame, imu_frame)
+        except MountError as err:
+            raise MountError(str(err), session=source.name, topic=TF_STATIC_TOPIC,
+                             path=bag) from err
+        origin = TF_STATIC_TOPIC
+    tables["imu"] = rotate_imu_table(tables["imu"], R)
+    gravity = check_gravity(tables["imu"], R, config.imu.max_gravity_tilt_deg,
+                            session=source.name, topic=topic, bag=bag)
+    return {"rpy_deg": [round(v, 6) for v in rpy_deg_from_rotation(R)], "source": origin,
+            "frame_id": imu_frame or None,
+            "gravity": {"direction": [round(v, 6) for v in gravity.direction],
+                        "tilt_deg": round(gravity.tilt_deg, 4), "samples": gravity.samples,
+                        "from": gravity.source}}
 
 
 def _check_motion(wheel: pd.DataFrame, session: str, topic: str, min_speed_mps: float) -> None:

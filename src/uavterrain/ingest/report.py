@@ -143,6 +143,11 @@ class SessionReport:
     topics: list[TopicReport]
     unmapped_topics: dict[str, str]  # topic -> msgtype, in the bag but not in the map
     tables: dict[str, int]          # table name -> rows written
+    #: the IMU's mount (rpy_deg, source) and gravity after it (direction, tilt_deg, samples)
+    imu_mount: dict[str, Any] | None = None
+    #: which source the later stages read: position (rtk_odometry | navsatfix |
+    #: wheel_odometry_imu_heading) and odometry (wheel_odometry | position_track_imu_yaw_rate)
+    motion_sources: dict[str, str] | None = None
 
     def topic(self, role: str) -> TopicReport:
         for report in self.topics:

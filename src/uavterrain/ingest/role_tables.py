@@ -103,10 +103,13 @@ class RoleCollector:
         self.rows: list[Any] = []
         self._stamp: Callable[[Any], Any] | None = None
         self._row: Callable[[Any], Any] | None = None
+        #: the first message's header.frame_id ("" without a header): where the IMU's mount is
+        self.frame_id = ""
 
     # -- per message ---------------------------------------------------------------------------
     def _first(self, message: Any) -> None:
         role = self.role
+        self.frame_id = str(getattr(getattr(message, "header", None), "frame_id", "") or "")
         if role.stamp != RECEIVE_STAMP:
             stamp_path = role.stamp
             try:

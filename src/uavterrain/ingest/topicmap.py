@@ -225,10 +225,12 @@ def parse_topic_map(topics: Mapping[str, Any],
     """Validate ``ingest.topics`` into a :class:`TopicMap`.
 
     ``required_roles`` must all be present in the map; a role's own ``required: false`` then
-    lets a bag lack its topic (its table is not written).
+    lets a bag lack its topic (its table is not written). A role mapped to ``null`` is absent.
     """
     if not isinstance(topics, Mapping):
         raise TopicMapError(f"ingest.topics: expected a mapping role -> topic, got {topics!r}")
+    # a role set to null is not mapped: how a profile removes one of params.yaml (no battery)
+    topics = {role: entry for role, entry in topics.items() if entry is not None}
     unknown = sorted(set(topics) - set(ROLES))
     if unknown:
         raise TopicMapError(f"ingest.topics: unknown roles {unknown}; known: {list(ROLES)}")

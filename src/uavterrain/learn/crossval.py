@@ -15,8 +15,11 @@
 - **Validation.** Within each fold, ``validation_fraction`` of the training POIs is held back for
   checkpoint selection: at random (random mode) or as whole blocks (spatial mode). Label scaling
   is fitted on the fold's training POIs (validation included), never on the held-out fold.
-- **Networks.** ``joint``: one network with the three metrics as outputs per view; ``per_metric``:
+- **Networks.** ``joint``: one network with the metrics as outputs per view; ``per_metric``:
   one network per (view, metric), as in the paper. The protocol never differs between views.
+  The metrics are those ``data/labels.parquet`` holds
+  (:func:`~uavterrain.learn.dataset.label_metrics`): without a battery table in every session
+  there is no M_p to predict.
 - **Scoring.** Each held-out POI is shown once, through one of its views drawn at random (the
   same draw rule as in training), and the prediction is compared with its label in the
   experiment's normalised units; the constant predictor is the mean normalised training label.
@@ -27,7 +30,7 @@ from __future__ import annotations
 import copy
 import json
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -36,8 +39,8 @@ import numpy as np
 import pandas as pd
 import torch
 
-from uavterrain.core.contracts import METRICS, VIEWS
-from uavterrain.learn.dataset import LabelScaler, PatchDataset, paired_poi_ids
+from uavterrain.core.contracts import VIEWS
+from uavterrain.learn.dataset import LabelScaler, PatchDataset, label_metrics, paired_poi_ids
 from uavterrain.learn.errors import LearnError
 from uavterrain.learn.folds import (
     random_folds,
@@ -136,10 +139,11 @@ class CrossValConfig:
         """The (peak) rate of the terrain rows: ``subset_lr``, or ``lr`` when it is null."""
         return self.lr if self.subset_lr is None else float(self.subset_lr)
 
-    @property
-    def networks_metrics(self) -> list[tuple[str, ...]]:
-        """The metric tuple each network of one (experiment, split, view, fold) regresses."""
-        return [METRICS] if self.networks == "joint" else [(m,) for m in METRICS]
+    def networks_metrics(self, metrics: Sequence[str]) -> list[tuple[str, ...]]:
+        """The metric tuple each network of one (experiment, split, view, fold) regresses, of
+        the ``metrics`` the labels hold."""
+        metrics = tuple(metrics)
+        return [metrics] if self.networks == "joint" else [(m,) for m in metrics]
 
 
 @dataclass(frozen=True)
@@ -223,6 +227,11 @@ class CrossValData:
     pois: pd.DataFrame
     patch_size_m: float     # the side of every patch on the ground, as the patches stage cut it
 
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        """The metrics the labels hold, in METRICS order: what every network regresses."""
+        return label_metrics(self.labels)
+
 
 def _fold_seed(config: CrossValConfig, experiment: Experiment, fold: int, salt: int) -> int:
     key = (config.seed, SPLITS.index(experiment.split), fold, salt,
@@ -261,7 +270,8 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
     rows: list[pd.DataFrame] = []
     history: list[dict[str, Any]] = []
     timings: list[dict[str, Any]] = []
-    units = len(plan) * config.folds * len(VIEWS) * len(config.networks_metrics)
+    networks = config.networks_metrics(data.metrics)
+    units = len(plan) * config.folds * len(VIEWS) * len(networks)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -285,7 +295,7 @@ def run_crossval(data: CrossValData, config: CrossValConfig, device: torch.devic
             for view in VIEWS:
                 max_distance = config.ugv_max_distance_m if view == "ugv" else None
                 started, images = time.perf_counter(), 0
-                for metrics in config.networks_metrics:
+                for metrics in networks:
                     scaler = LabelScaler.fit(data.labels, train_val, metrics)
                     seed = _fold_seed(config, experiment, fold, 1 + VIEWS.index(view))
                     train_ds, val_ds, test_ds = (
@@ -427,8 +437,12 @@ def read_crossval_data(data_dir: Path) -> CrossValData:
         pois = pd.read_parquet(data_dir / "pois.parquet")
     except (OSError, ValueError) as err:
         raise CrossValError(f"cannot read the training data under {data_dir}: {err}") from err
+    try:
+        metrics = label_metrics(labels)
+    except LearnError as err:
+        raise CrossValError(f"{data_dir / 'labels.parquet'}: {err}") from err
     for name, table, columns in (("pois.parquet", pois, ("poi_id", "session", "terrain", "x", "y")),
-                                 ("labels.parquet", labels, ("poi_id", *METRICS)),
+                                 ("labels.parquet", labels, ("poi_id", *metrics)),
                                  ("patches/index.parquet", index,
                                   ("poi_id", "view", "row", "distance_m"))):
         lacking = [c for c in columns if c not in table.columns]

@@ -9,7 +9,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,12 +18,27 @@ import pandas as pd
 import torch
 import torch.nn.functional as F
 
-from uavterrain.core.contracts import METRICS
+from uavterrain.core.contracts import METRICS, present_metrics
 from uavterrain.learn.errors import LearnError
 
 
 class DataError(LearnError, ValueError):
     """Training data cannot be assembled: bad arguments, missing labels or views."""
+
+
+def ordered_metrics(names: Iterable[str]) -> tuple[str, ...]:
+    """The distinct metric ``names`` in :data:`METRICS` order (any other name after, sorted).
+
+    >>> ordered_metrics(["m_omega", "m_z", "m_omega"])
+    ('m_z', 'm_omega')
+    """
+    names = set(names)
+    return (*(m for m in METRICS if m in names), *sorted(names - set(METRICS)))
+
+
+def label_metrics(labels: pd.DataFrame) -> tuple[str, ...]:
+    """The metrics ``data/labels.parquet`` holds (see ``core.contracts.present_metrics``)."""
+    return present_metrics(labels.columns, "labels", DataError)
 
 
 @dataclass(frozen=True)
@@ -36,8 +51,10 @@ class LabelScaler:
 
     @classmethod
     def fit(cls, labels: pd.DataFrame, poi_ids: Sequence[str],
-            metrics: Sequence[str] = METRICS) -> LabelScaler:
-        """Fit on the labels of ``poi_ids`` only (the training POIs of one fold)."""
+            metrics: Sequence[str] | None = None) -> LabelScaler:
+        """Fit on the labels of ``poi_ids`` only (the training POIs of one fold); ``metrics``:
+        by default those the labels hold (:func:`label_metrics`)."""
+        metrics = label_metrics(labels) if metrics is None else tuple(metrics)
         values = select_labels(labels, poi_ids, metrics)
         low, high = values.min(axis=0), values.max(axis=0)
         flat = [m for m, lo, hi in zip(metrics, low, high) if not hi > lo]

@@ -13,7 +13,8 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from uavterrain.core.contracts import METRICS, VIEWS, require_columns
+from uavterrain.core.contracts import VIEWS, require_columns
+from uavterrain.learn.dataset import ordered_metrics
 from uavterrain.learn.errors import LearnError
 
 CELL = ["experiment", "split", "view", "metric"]
@@ -256,17 +257,19 @@ def bootstrap_whole_row(predictions: pd.DataFrame, blocks: pd.Series, splits: Se
 
     Returns ``(improvement, skill)``: per split and metric, UAV against UGV
     (:func:`paired_errors`); then per split, view and metric, the network against the training
-    mean (:func:`constant_errors`), its ``improvement`` renamed ``skill``.
+    mean (:func:`constant_errors`), its ``improvement`` renamed ``skill``. The metrics are those
+    the predictions hold.
     """
+    metrics = ordered_metrics(predictions["metric"])
     improvement = pd.DataFrame([
         {"split": split, "metric": metric, **block_bootstrap_improvement(
             paired_errors(predictions, "whole", split, metric), blocks, n_boot, rng, level)}
-        for split in splits for metric in METRICS])
+        for split in splits for metric in metrics])
     skill = pd.DataFrame([
         {"split": split, "view": view, "metric": metric, **block_bootstrap_improvement(
             constant_errors(predictions, "whole", split, metric, view), blocks, n_boot, rng,
             level, columns=("constant", "network"))}
-        for split in splits for view in VIEWS for metric in METRICS])
+        for split in splits for view in VIEWS for metric in metrics])
     return improvement, skill.rename(columns={"improvement": "skill"})
 
 
@@ -278,10 +281,11 @@ def bootstrap_terrain_rows(predictions: pd.DataFrame, blocks: pd.Series, splits:
     block bootstrap of :func:`block_bootstrap_improvement`, drawn from ``rng`` in a fixed order
     (rows sorted by name). Columns ``split, experiment, metric`` and the bootstrap's numbers."""
     present = predictions[predictions["experiment"] != "whole"][["split", "experiment"]]
+    metrics = ordered_metrics(predictions["metric"])
     rows = []
     for split in splits:
         for experiment in sorted(present.loc[present["split"] == split, "experiment"].unique()):
-            for metric in METRICS:
+            for metric in metrics:
                 errors = paired_errors(predictions, experiment, split, metric)
                 rows.append({"split": split, "experiment": experiment, "metric": metric,
                              **block_bootstrap_improvement(errors, blocks, n_boot, rng, level)})

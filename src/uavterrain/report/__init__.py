@@ -18,8 +18,10 @@ from uavterrain.report.metrics import (
 )
 from uavterrain.report.paper import (
     ABSTRACT_IMPROVEMENT,
+    NOT_REPRODUCED,
     TABLE1_ROWS,
     improvement_per_cell,
+    mark_not_reproduced,
     mean_improvement,
     table1,
 )
@@ -41,6 +43,7 @@ __all__ = [
     "METRIC_LABELS",
     "METRIC_MD",
     "METRIC_TEX",
+    "NOT_REPRODUCED",
     "PAPER_ROW_ORDER",
     "ReportError",
     "TABLE1_ROWS",
@@ -50,6 +53,7 @@ __all__ = [
     "format_latex",
     "format_markdown",
     "improvement_per_cell",
+    "mark_not_reproduced",
     "mean_improvement",
     "order_rows",
     "plot_fold_draws",

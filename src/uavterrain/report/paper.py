@@ -7,6 +7,8 @@ Table I (paper Sec. IV-A): RMSE on normalised labels, 5-fold cross-validation, U
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pandas as pd
 
@@ -27,6 +29,10 @@ _TABLE1 = {
 #: the abstract's improvements of UAV over UGV (fractions), Whole and Vegetation rows
 ABSTRACT_IMPROVEMENT = {"whole": 0.2137, "vegetation": 0.3735}
 
+#: why a published metric can be missing from ours: the labels stage leaves a metric out when a
+#: session lacks its input, and only the battery (M_p's) may be absent
+NOT_REPRODUCED = {"m_p": "not reproduced: no battery"}
+
 
 def table1() -> pd.DataFrame:
     """Table I in long form: ``experiment, metric, view, rmse`` (18 × 2 rows)."""
@@ -44,9 +50,26 @@ def improvement_per_cell(table: pd.DataFrame, value: str = "rmse") -> pd.DataFra
     return ((wide["ugv"] - wide["uav"]) / wide["ugv"]).rename("improvement").reset_index()
 
 
+def mark_not_reproduced(table: pd.DataFrame, metrics: Sequence[str]) -> pd.DataFrame:
+    """``table`` (a ``metric`` column) with a ``note``: empty where ours has the metric, else why
+    not (:data:`NOT_REPRODUCED`); the published numbers themselves are kept.
+
+    >>> marked = mark_not_reproduced(table1(), ("m_z", "m_omega"))
+    >>> sorted(set(marked.loc[marked["metric"] == "m_p", "note"]))
+    ['not reproduced: no battery']
+    >>> set(marked.loc[marked["metric"] != "m_p", "note"])
+    {''}
+    """
+    present = set(metrics)  # a Series' ``in`` would test its index
+    note = table["metric"].map(lambda m: "" if m in present
+                               else NOT_REPRODUCED.get(m, "not reproduced"))
+    return table.assign(note=note)
+
+
 def mean_improvement(table: pd.DataFrame, experiments: tuple[str, ...],
-                     value: str = "rmse") -> float:
-    """Mean of :func:`improvement_per_cell` over the three metrics of ``experiments``.
+                     value: str = "rmse", metrics: Sequence[str] | None = None) -> float:
+    """Mean of :func:`improvement_per_cell` over the metrics of ``experiments`` (all three, or
+    only ``metrics``: the paper's numbers on the metrics ours reproduces).
 
     >>> round(100 * mean_improvement(table1(), ("whole",)), 2)
     21.37
@@ -55,6 +78,8 @@ def mean_improvement(table: pd.DataFrame, experiments: tuple[str, ...],
     """
     cells = improvement_per_cell(table, value)
     chosen = cells[cells["experiment"].isin(experiments)]
+    if metrics is not None:
+        chosen = chosen[chosen["metric"].isin(metrics)]
     if chosen.empty:
         raise ValueError(f"no rows {experiments} in the table")
     return float(np.mean(chosen["improvement"]))

@@ -2,19 +2,23 @@
 CSV (tidy, one row per cell), Markdown and LaTeX (booktabs).
 
 Per metric three columns: UGV, UAV (mean ± std over folds) and the constant predictor's RMSE
-(the same for both views: one set of held-out POIs, one training mean). The better view of each
+(the same for both views: one set of held-out POIs, one training mean). The metrics are those the
+summary holds: a campaign without battery tables has no M_p columns. The better view of each
 cell is underlined on the terrain rows and bold on the Whole row, as in the paper.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from uavterrain.core.contracts import METRICS
+from uavterrain.learn.dataset import ordered_metrics
 from uavterrain.report.errors import ReportError
+from uavterrain.report.paper import NOT_REPRODUCED
 
 METRIC_TEX = {"m_z": r"Vibration ($M_z$)", "m_omega": r"Angular vel.\ ($M_\omega$)",
               "m_p": r"Power ($M_p$)"}
@@ -62,7 +66,8 @@ def table1_cells(summary: pd.DataFrame) -> pd.DataFrame:
     out = out.reset_index()
     rank = {e: i for i, e in enumerate(order_rows(out["experiment"].unique().tolist()))}
     out["_row"] = out["experiment"].map(rank)
-    out["_metric"] = out["metric"].map({m: i for i, m in enumerate(METRICS)})
+    out["_metric"] = out["metric"].map(
+        {m: i for i, m in enumerate(ordered_metrics(out["metric"]))})
     return out.sort_values(["split", "_row", "_metric"]).drop(columns=["_row", "_metric"]) \
         .reset_index(drop=True)
 
@@ -80,14 +85,15 @@ def _value(mean: float, std: float) -> str:
 def format_markdown(cells: pd.DataFrame, caption: str) -> str:
     """A Markdown grid: row, then UGV | UAV | const. per metric."""
     splits = sorted(cells["split"].unique(), key=lambda s: s != "random")
-    header = ["terrain"] + [f"{METRIC_MD[m]} {c}" for m in METRICS for c in ("UGV", "UAV",
-                                                                            "const.")]
+    metrics = ordered_metrics(cells["metric"])
+    header = ["terrain"] + [f"{METRIC_MD.get(m, m)} {c}" for m in metrics
+                            for c in ("UGV", "UAV", "const.")]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for (split, experiment), group in _rows(cells, splits):
         row = [_row_label(experiment, split, splits)]
         if experiment == "whole":
             row[0] = f"**{row[0]}**"
-        for metric in METRICS:
+        for metric in metrics:
             cell = group[group["metric"] == metric].iloc[0]
             for view in ("ugv", "uav"):
                 text = _value(cell[f"{view}_rmse"], cell[f"{view}_std"])
@@ -121,13 +127,14 @@ def _tex_value(mean: float, std: float, style: str | None) -> str:
 def format_latex(cells: pd.DataFrame, caption: str, label: str = "tab:training_results") -> str:
     """A booktabs ``table`` environment (needs ``\\usepackage{booktabs}``)."""
     splits = sorted(cells["split"].unique(), key=lambda s: s != "random")
-    spec = "@{}l" + "ccc" * len(METRICS) + "@{}"
+    metrics = ordered_metrics(cells["metric"])
+    spec = "@{}l" + "ccc" * len(metrics) + "@{}"
     lines = [r"\begin{table*}[tbp]", r"\centering", r"\small", rf"\begin{{tabular}}{{{spec}}}",
              r"\toprule",
-             " & " + " & ".join(rf"\multicolumn{{3}}{{c}}{{{METRIC_TEX[m]}}}" for m in METRICS)
-             + r" \\",
-             " ".join(rf"\cmidrule(lr){{{2 + 3 * i}-{4 + 3 * i}}}" for i in range(len(METRICS))),
-             "Terrain & " + " & ".join(["UGV & UAV & const."] * len(METRICS)) + r" \\",
+             " & " + " & ".join(rf"\multicolumn{{3}}{{c}}{{{METRIC_TEX.get(m, _tex_escape(m))}}}"
+                                for m in metrics) + r" \\",
+             " ".join(rf"\cmidrule(lr){{{2 + 3 * i}-{4 + 3 * i}}}" for i in range(len(metrics))),
+             "Terrain & " + " & ".join(["UGV & UAV & const."] * len(metrics)) + r" \\",
              r"\midrule"]
     previous_whole = False
     for (split, experiment), group in _rows(cells, splits):
@@ -136,7 +143,7 @@ def format_latex(cells: pd.DataFrame, caption: str, label: str = "tab:training_r
             lines.append(r"\midrule")
         name = _row_label(experiment, split, splits)
         row = [rf"\textbf{{{name}}}" if is_whole else name]
-        for metric in METRICS:
+        for metric in metrics:
             cell = group[group["metric"] == metric].iloc[0]
             for view in ("ugv", "uav"):
                 style = None
@@ -177,17 +184,23 @@ def _epochs(n: int) -> str:
 
 
 def table1_caption(config: Any, size_px: int, pois: int, precision: str,
-                   source: str = "the simulated campaign") -> str:
+                   source: str = "the simulated campaign",
+                   metrics: Sequence[str] = METRICS) -> str:
     """Table I's caption: what was run, and every way the profile departs from the paper's
-    protocol (``config``: :class:`uavterrain.learn.crossval.CrossValConfig`)."""
-    settings = []
+    protocol (``config``: :class:`uavterrain.learn.crossval.CrossValConfig`; ``metrics``: those
+    the labels hold, the paper's missing ones named as not reproduced)."""
+    metrics = ordered_metrics(metrics)
+    settings = [f"{METRIC_MD.get(m, m)} {NOT_REPRODUCED.get(m, 'not reproduced')}"
+                for m in METRICS if m not in metrics]
     if "random" not in config.splits:
         settings.append("the spatial split only (the paper's random split runs in the paper and "
                         "volume profiles)")
     if config.spatial_rows == "whole" and "spatial" in config.splits:
         settings.append("the spatial split on the Whole row only")
     if config.networks == "joint":
-        settings.append("one network with the three metrics as outputs per view")
+        count = {1: "one", 2: "two", 3: "three"}.get(len(metrics), str(len(metrics)))
+        settings.append(f"one network with the {count} metric{'s' * (len(metrics) != 1)} as "
+                        "outputs per view")
     if config.head_init == "mean":
         settings.append("networks trained from scratch start as the constant predictor (output "
                         "layer: zero weights, bias at the training mean)")

@@ -8,10 +8,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from uavterrain.core.params import read_number, read_value
 from uavterrain.sim.errors import SimError
+
+if TYPE_CHECKING:
+    from uavterrain.sim.record.robots import RobotRecording
 
 FOREST_SITES = ("quarry", "trails", "mossy", "gravel", "vegetation")
 #: terrain label of each forest site's session (the rows of Table I)
@@ -127,6 +130,7 @@ class SimConfig:
     campus_resolution_m: float
     campus_survey_altitude_m: float
     cameras: CameraRates
+    recorder: RobotRecording      # whose bag is written (topics, format, IMU mount, cameras)
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> SimConfig:
@@ -169,4 +173,14 @@ class SimConfig:
                                              high=120.0),
             cameras=CameraRates.from_params(_get(p, "ground_camera", "sim"),
                                             _get(p, "drone", "sim")),
+            recorder=_recorder(_get(p, "recorder", "sim")),
         )
+
+
+def _recorder(p: Any) -> RobotRecording:
+    # uavterrain.sim.record imports this module (through the world): import it when called
+    from uavterrain.sim.record.robots import RobotPresetError, recording_from_params
+    try:
+        return recording_from_params(p)
+    except RobotPresetError as err:
+        raise SimConfigError(str(err)) from err

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from uavterrain.core import paths
 from uavterrain.sim.record.truth import list_truth_sessions, read_motion, read_truth
 from uavterrain.simcheck.errors import SimCheckError
 
@@ -54,9 +55,11 @@ def _read_yaml(path: Path) -> dict[str, Any]:
 
 
 def recordings_are_simulated(root: Path) -> bool:
-    """True when every session in ``data/raw`` has its truth in ``data/sim_truth``."""
+    """True when the stages read ``data/raw`` and each of its sessions has its sim truth."""
     truth_dir = root / "data" / "sim_truth"
-    sessions = sorted(p.parent.name for p in (root / "data" / "raw").glob("*/session.yaml"))
+    if not paths.reads_simulation(root):
+        return False
+    sessions = sorted(p.parent.name for p in paths.raw_dir(root).glob("*/session.yaml"))
     if not truth_dir.is_dir() or not sessions:
         return False
     return set(sessions) <= set(list_truth_sessions(truth_dir))
@@ -135,7 +138,8 @@ def run_checks(root: Path, tolerances: dict[str, float]) -> dict[str, Any]:
     root = Path(root)
     if not recordings_are_simulated(root):
         return {"status": NOT_APPLICABLE,
-                "reason": "data/raw holds recordings without simulator truth (a real campaign?)"}
+                "reason": f"the stages read {paths.raw_dir(root).relative_to(root)}: recordings "
+                          "without simulator truth (a real campaign?)"}
     checks = (check_calibration(root, tolerances) + check_attitude(root, tolerances)
               + check_sync(root, tolerances))
     failed = [c for c in checks if not c.passed]

@@ -257,7 +257,8 @@ def compute_oracle_floor(features: pd.DataFrame, labels: pd.DataFrame, pois: pd.
         subset = table[mask]
         fold = assign_block_folds(subset, folds)
         x = subset[names].to_numpy(np.float64)
-        for metric in METRICS:
+        # the metrics the labels hold: without a battery in every session there is no m_p
+        for metric in (m for m in METRICS if m in table.columns):
             y = subset[metric].to_numpy(np.float64)
             span = y.max() - y.min()
             y = (y - y.min()) / (span if span > 0 else 1.0)

@@ -90,6 +90,7 @@ from uavterrain.sync.marker import (
     make_marker_detector,
     marker_angle_rad,
     marker_perimeter_px,
+    read_marker_dictionary,
 )
 from uavterrain.sync.registration import (
     NOMINAL_ALTITUDE_M,
@@ -156,6 +157,7 @@ __all__ = [
     "iter_gray_frames",
     "kinematic_acceleration",
     "make_marker_detector",
+    "read_marker_dictionary",
     "marker_angle_rad",
     "marker_perimeter_px",
     "moving_frames",

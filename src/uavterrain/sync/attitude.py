@@ -42,6 +42,8 @@ from uavterrain.core import paths
 from uavterrain.core.geometry import rotation_from_rpy
 from uavterrain.core.params import ParamsError, read_number, require_keys
 from uavterrain.core.robot import RobotConfig
+from uavterrain.ingest.errors import IngestError
+from uavterrain.ingest.motion import read_odometry
 from uavterrain.sync.errors import SyncError
 
 ATTITUDE_COLUMNS = ("t", "roll_rad", "pitch_rad")
@@ -258,8 +260,10 @@ def write_attitudes(section: Mapping[str, Any], robot: Mapping[str, Any], *,
     written = {}
     for session in sessions:
         imu = pd.read_parquet(interim / session / "imu.parquet")
-        odom_file = interim / session / "wheel_odom.parquet"
-        odom = pd.read_parquet(odom_file) if odom_file.is_file() else None
+        try:  # wheel odometry, else the position track's speed (uavterrain.ingest.motion)
+            odom = read_odometry(session, interim)
+        except IngestError as err:
+            raise AttitudeError(str(err)) from err
         target = attitude_path(session, attitude_dir)
         target.parent.mkdir(parents=True, exist_ok=True)
         attitude_of_tables(imu, config, odom, session).to_parquet(target, index=False)

@@ -28,7 +28,8 @@ class SyncConfig:
     """``params.yaml`` ``sync`` (its ``attitude`` part belongs to
     :mod:`uavterrain.sync.attitude`)."""
 
-    marker_dictionary: str        # cv2.aruco predefined dictionary name
+    marker_dictionary: str        # cv2.aruco predefined name, or an OpenCV dictionary file
+                                  # (relative to the project root): sync.marker
     marker_id: int
     marker_side_m: float          # black square, border included
     marker_height_m: float        # marker plane above the ground at rest

@@ -2,21 +2,65 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 
+from uavterrain.core import paths
 from uavterrain.sync.config import SyncConfig
+from uavterrain.sync.errors import SyncError
 
 
-def make_marker_detector(dictionary: str) -> cv2.aruco.ArucoDetector:
-    """An ArUco detector tuned for small markers (a few pixels per module)."""
+def read_marker_dictionary(dictionary: str | Path, root: Path | None = None
+                           ) -> cv2.aruco.Dictionary:
+    """A cv2.aruco predefined dictionary by name (``DICT_4X4_50``) or one read from a file.
+
+    A file is OpenCV's dictionary format (``nmarkers``, ``markersize``, ``maxCorrectionBits``,
+    ``marker_<k>`` bit strings), as ``cv2.aruco.Dictionary.writeDictionary`` writes it through
+    ``cv2.FileStorage``, YAML or XML; a relative path is taken from the project root (``root``).
+    """
+    name = str(dictionary)
+    if name.startswith("DICT_") and hasattr(cv2.aruco, name):
+        return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
+    path = Path(name)
+    if not path.is_absolute():
+        path = paths.project_path(path, root=root)
+    if not path.is_file():
+        raise SyncError(f"marker dictionary {name!r} is no cv2.aruco predefined name and no "
+                        f"file {path}")
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FileStorage_READ)
+    except (cv2.error, SystemError) as err:  # a parse error surfaces as SystemError
+        raise SyncError(f"cannot read marker dictionary file {path}: {err}") from err
+    try:
+        result = cv2.aruco.Dictionary()
+        ok = fs.isOpened() and result.readDictionary(fs.root())
+    except cv2.error as err:
+        raise SyncError(f"cannot read marker dictionary file {path}: {err}") from err
+    finally:
+        fs.release()
+    if not ok or result.markerSize < 1 or result.bytesList is None or len(result.bytesList) == 0:
+        raise SyncError(f"{path} is no OpenCV ArUco dictionary file (nmarkers, markersize, "
+                        "maxCorrectionBits, marker_<k>)")
+    return result
+
+
+def make_marker_detector(dictionary: str | Path | cv2.aruco.Dictionary,
+                         root: Path | None = None) -> cv2.aruco.ArucoDetector:
+    """An ArUco detector tuned for small markers (a few pixels per module).
+
+    ``dictionary``: a predefined name, a dictionary file (:func:`read_marker_dictionary`) or a
+    ``cv2.aruco.Dictionary``.
+    """
+    if not isinstance(dictionary, cv2.aruco.Dictionary):
+        dictionary = read_marker_dictionary(dictionary, root)
     params = cv2.aruco.DetectorParameters()
     # sample each bit at its cell's centre, many pixels per cell: blurred 2-px modules decode
     params.perspectiveRemovePixelPerCell = 8
     params.perspectiveRemoveIgnoredMarginPerCell = 0.3
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-    return cv2.aruco.ArucoDetector(
-        cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary)), params)
+    return cv2.aruco.ArucoDetector(dictionary, params)
 
 
 def detect_marker(gray: np.ndarray, detector: cv2.aruco.ArucoDetector, marker_id: int,

@@ -15,6 +15,8 @@ import yaml
 from tqdm.auto import tqdm
 
 from uavterrain.core import paths
+from uavterrain.ingest.errors import IngestError
+from uavterrain.ingest.motion import read_position
 from uavterrain.sync.clock import (
     OffsetEstimate,
     RobotMotion,
@@ -73,18 +75,23 @@ class SessionSync:
 
 
 def read_robot_motion(interim_dir: Path, session: str) -> RobotMotion:
-    """A session's RTK track and gyro heading from its ingested ``rtk`` and ``imu`` tables."""
-    tables = {}
-    for name, columns in (("rtk", ["t", "x", "y"]), ("imu", ["t", "wz"])):
-        path = Path(interim_dir) / session / f"{name}.parquet"
-        if not path.is_file():
-            raise SyncError(f"no {name} table at {path}; run the ingest stage")
-        table = pd.read_parquet(path, columns=columns).dropna().sort_values("t")
+    """A session's track (RTK, NavSatFix or dead reckoning) and gyro heading from ingest."""
+    imu_path = Path(interim_dir) / session / "imu.parquet"
+    if not imu_path.is_file():
+        raise SyncError(f"no imu table at {imu_path}; run the ingest stage")
+    try:
+        position = read_position(session, interim_dir)
+    except IngestError as err:
+        raise SyncError(str(err)) from err
+    tables = {"position": position, "imu": pd.read_parquet(imu_path)}
+    for name, columns in (("position", ["t", "x", "y"]), ("imu", ["t", "wz"])):
+        table = tables[name][columns].dropna().sort_values("t")
         if len(table) < 2:
-            raise SyncError(f"{path}: fewer than two rows with finite {columns}")
+            raise SyncError(f"session {session}: {name} has fewer than two rows with finite "
+                            f"{columns}")
         tables[name] = table
-    rtk, imu = tables["rtk"], tables["imu"]
-    return RobotMotion(rtk["t"].to_numpy(np.float64), rtk[["x", "y"]].to_numpy(np.float64),
+    track, imu = tables["position"], tables["imu"]
+    return RobotMotion(track["t"].to_numpy(np.float64), track[["x", "y"]].to_numpy(np.float64),
                        imu["t"].to_numpy(np.float64),
                        yaw_from_gyro(imu["t"].to_numpy(), imu["wz"].to_numpy()))
 

@@ -26,12 +26,25 @@ from typing import Any
 
 import numpy as np
 import yaml
+from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
+from scipy.spatial.transform import Rotation
 
 from uavterrain.core.atomic import staged_folder
 from uavterrain.core.geodesy import EnuFrame, GeodesyError
 from uavterrain.sim.errors import SimError
+from uavterrain.sim.record.robots import (
+    HUSKY_TOPICS,
+    TF_STATIC,
+    WARTHOG,
+    WARTHOG_TOPICS,
+    RobotRecording,
+    TopicSpec,
+    imu_in_sensor_frame,
+    ros1_typestore,
+    to_ros1,
+)
 from uavterrain.sim.records import OdometrySeries, Proprioception
 
 NS_PER_S = 1_000_000_000
@@ -52,30 +65,15 @@ class RecorderError(SimError, RuntimeError):
     """A stream cannot become messages, or a bag or session folder cannot be written."""
 
 
-@dataclass(frozen=True)
-class TopicSpec:
-    name: str
-    msgtype: str
-    frame_id: str
-    latency_s: float           # receive time - header stamp (sensor driver + transport)
-    rate_hz: float | None = None  # nominal; None: the median rate of the stamps
-
-
-#: the proprioceptive topics, in the bag's connection order
-#: (docs/simulator.md "Vehicle and proprioception")
-TOPICS: dict[str, TopicSpec] = {
-    "imu": TopicSpec("/mti30/data", "sensor_msgs/msg/Imu", "imu_link", 0.0010, 100.0),
-    "battery": TopicSpec("/battery_logs", "sensor_msgs/msg/BatteryState", "", 0.0030, 10.0),
-    "wheel_odom": TopicSpec("/warthog_velocity_controller/odom", "nav_msgs/msg/Odometry", "odom",
-                            0.0015, 20.0),
-    "rtk_odom": TopicSpec("/reachrs/tessellate/odom", "nav_msgs/msg/Odometry", "enu", 0.0020, 5.0),
-    "fix": TopicSpec("/emlid/fix", "sensor_msgs/msg/NavSatFix", "gps_link", 0.0025, 5.0),
-}
+#: the Warthog's proprioceptive topics, in the bag's connection order
+#: (docs/simulator.md "Vehicle and proprioception"); other robots: :mod:`.robots`
+TOPICS: dict[str, TopicSpec] = WARTHOG_TOPICS
 WHEEL_ODOM_CHILD_FRAME = "base_link"
 RTK_CHILD_FRAME = "gps_link"
 #: camera topics come after the proprioception; a frame leaves the ZED later than an IMU sample
 CAMERA_LATENCY_S = 0.010
-_TOPIC_ORDER = [s.name for s in TOPICS.values()] + [GROUND_IMAGE_TOPIC, GROUND_CAMERA_INFO_TOPIC]
+_TOPIC_ORDER = ([s.name for robot in (WARTHOG_TOPICS, HUSKY_TOPICS) for s in robot.values()]
+                + [TF_STATIC.name, GROUND_IMAGE_TOPIC, GROUND_CAMERA_INFO_TOPIC])
 
 
 @dataclass(frozen=True)
@@ -161,24 +159,24 @@ class _Messages:
     def quaternion(self, q: Sequence[float]) -> Any:
         return self.types["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])
 
-    def imu(self, ns: np.ndarray, imu: Any) -> Iterator[Any]:
+    def imu(self, ns: np.ndarray, imu: Any, spec: TopicSpec) -> Iterator[Any]:
         imu_msg = self.types["sensor_msgs/msg/Imu"]
         cov_q, cov_w, cov_a = self.imu_cov
         for stamp, q, w, a in zip(ns.tolist(), imu.orientation_xyzw.tolist(),
                                   imu.angular_velocity.tolist(), imu.linear_acceleration.tolist()):
-            yield imu_msg(header=self.header(stamp, TOPICS["imu"].frame_id),
+            yield imu_msg(header=self.header(stamp, spec.frame_id),
                           orientation=self.quaternion(q), orientation_covariance=cov_q,
                           angular_velocity=self.vector(w), angular_velocity_covariance=cov_w,
                           linear_acceleration=self.vector(a), linear_acceleration_covariance=cov_a)
 
-    def battery(self, ns: np.ndarray, battery: Any) -> Iterator[Any]:
+    def battery(self, ns: np.ndarray, battery: Any, spec: TopicSpec) -> Iterator[Any]:
         state = self.types["sensor_msgs/msg/BatteryState"]
         nan, empty = float("nan"), np.zeros(0, np.float32)
         for stamp, volts, amps in zip(ns.tolist(), battery.voltage_v.tolist(),
                                       battery.current_a.tolist()):
             status = (state.POWER_SUPPLY_STATUS_DISCHARGING if amps < 0
                       else state.POWER_SUPPLY_STATUS_NOT_CHARGING)
-            yield state(header=self.header(stamp, TOPICS["battery"].frame_id), voltage=volts,
+            yield state(header=self.header(stamp, spec.frame_id), voltage=volts,
                         temperature=nan, current=amps, charge=nan, capacity=nan,
                         design_capacity=nan, percentage=nan, power_supply_status=status,
                         power_supply_health=state.POWER_SUPPLY_HEALTH_GOOD,
@@ -207,7 +205,7 @@ class _Messages:
                 twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=twist_cov))
 
     def nav_sat_fix(self, ns: np.ndarray, lat: np.ndarray, lon: np.ndarray, alt: np.ndarray,
-                    sigma_m: np.ndarray) -> Iterator[Any]:
+                    sigma_m: np.ndarray, spec: TopicSpec) -> Iterator[Any]:
         fix = self.types["sensor_msgs/msg/NavSatFix"]
         status = self.types["sensor_msgs/msg/NavSatStatus"]
         # a Reach RS tracks GPS, GLONASS, Galileo and BeiDou; an RTK-fixed solution is GBAS_FIX
@@ -215,12 +213,21 @@ class _Messages:
                    | status.SERVICE_COMPASS)
         for stamp, la, lo, al, sigma in zip(ns.tolist(), lat.tolist(), lon.tolist(), alt.tolist(),
                                             sigma_m.tolist()):
-            yield fix(header=self.header(stamp, TOPICS["fix"].frame_id),
+            yield fix(header=self.header(stamp, spec.frame_id),
                       status=status(status=status.STATUS_GBAS_FIX, service=service),
                       latitude=la, longitude=lo, altitude=al,
                       position_covariance=_diag(  # ENU, m^2
                           [sigma**2, sigma**2, (self.rtk_vertical_factor * sigma)**2]),
                       position_covariance_type=fix.COVARIANCE_TYPE_DIAGONAL_KNOWN)
+
+    def static_transform(self, ns: np.ndarray, parent: str, child: str,
+                         xyz_m: Sequence[float], q_xyzw: Sequence[float]) -> Iterator[Any]:
+        t = self.types
+        for stamp in ns.tolist():
+            transform = t["geometry_msgs/msg/Transform"](
+                translation=self.vector(xyz_m), rotation=self.quaternion(q_xyzw))
+            yield t["tf2_msgs/msg/TFMessage"](transforms=[t["geometry_msgs/msg/TransformStamped"](
+                header=self.header(stamp, parent), child_frame_id=child, transform=transform)])
 
     def compressed_images(self, ns: np.ndarray, spec: TopicSpec,
                           frames: Iterable[bytes]) -> Iterator[Any]:
@@ -281,8 +288,12 @@ class BagRecorder:
     Use as a context manager; when the ``with`` body raises, nothing is written.
     """
 
-    def __init__(self, path: Path | str, *, noise: SensorNoise = SensorNoise()) -> None:
+    def __init__(self, path: Path | str, *, noise: SensorNoise = SensorNoise(),
+                 robot: RobotRecording = WARTHOG, imu_position_m: Sequence[float] = (0, 0, 0)
+                 ) -> None:
         self.path = Path(path)
+        self.robot = robot
+        self.imu_position_m = tuple(float(v) for v in imu_position_m)
         self.typestore = get_typestore(Stores.ROS2_HUMBLE)
         self._messages = _Messages(self.typestore, noise)
         self._streams: dict[str, _Stream] = {}
@@ -327,44 +338,57 @@ class BagRecorder:
         self._streams.update((s.spec.name, s) for s in checked)
 
     def write_proprioception(self, proprio: Proprioception, origin: Any) -> None:
-        """Add the IMU, battery, wheel-odometry and both RTK topics of one session.
+        """Add the robot's IMU, battery, wheel-odometry and GNSS topics of one session.
 
         ``origin`` is the WGS84 origin of the site's local ENU frame (frame ``enu`` of the RTK
-        odometry); ``/emlid/fix`` carries the same fixes as latitude, longitude and height above
-        the ellipsoid.
+        odometry); the NavSatFix topic carries the same fixes as latitude, longitude and height
+        above the ellipsoid. Topics the robot preset lacks are not written; its IMU reports in
+        its own mounted axes.
         """
-        imu, bat, wheel, rtk = proprio.imu, proprio.battery, proprio.wheel_odometry, proprio.rtk
-        _check_finite(TOPICS["imu"].name, imu.t, orientation=imu.orientation_xyzw,
+        topics = self.robot.topics
+        imu = imu_in_sensor_frame(proprio.imu, self.robot.R_base_imu)
+        bat, wheel, rtk = proprio.battery, proprio.wheel_odometry, proprio.rtk
+        _check_finite(topics["imu"].name, imu.t, orientation=imu.orientation_xyzw,
                       angular_velocity=imu.angular_velocity,
                       linear_acceleration=imu.linear_acceleration)
-        _check_quaternions(TOPICS["imu"].name, imu.t, imu.orientation_xyzw)
-        _check_finite(TOPICS["battery"].name, bat.t, voltage_v=bat.voltage_v,
-                      current_a=bat.current_a)
+        _check_quaternions(topics["imu"].name, imu.t, imu.orientation_xyzw)
+        if "battery" in topics:
+            _check_finite(topics["battery"].name, bat.t, voltage_v=bat.voltage_v,
+                          current_a=bat.current_a)
         for key, odom in (("wheel_odom", wheel), ("rtk_odom", rtk)):
-            _check_finite(TOPICS[key].name, odom.t, position_m=odom.position_m,
+            name = topics[key].name if key in topics else key
+            _check_finite(name, odom.t, position_m=odom.position_m,
                           orientation=odom.orientation_xyzw, linear_velocity=odom.linear_velocity,
                           angular_velocity=odom.angular_velocity,
                           position_sigma_m=odom.position_sigma_m)
-            _check_quaternions(TOPICS[key].name, odom.t, odom.orientation_xyzw)
+            _check_quaternions(name, odom.t, odom.orientation_xyzw)
             if np.any(odom.position_sigma_m <= 0):
-                raise RecorderError(f"{TOPICS[key].name}: position_sigma_m must be > 0")
+                raise RecorderError(f"{name}: position_sigma_m must be > 0")
         try:
             lat, lon, alt = EnuFrame(origin).to_geodetic(np.asarray(rtk.position_m).reshape(-1, 3))
         except GeodesyError as err:
-            raise RecorderError(f"{TOPICS['fix'].name}: cannot convert the RTK fixes: "
+            raise RecorderError(f"{topics['fix'].name}: cannot convert the RTK fixes: "
                                 f"{err}") from err
         m = self._messages
-        self._add(
-            (TOPICS["imu"], imu.t, lambda ns: m.imu(ns, imu), None),
-            (TOPICS["battery"], bat.t, lambda ns: m.battery(ns, bat), None),
-            (TOPICS["wheel_odom"], wheel.t, lambda ns: m.odometry(
-                ns, wheel, TOPICS["wheel_odom"], WHEEL_ODOM_CHILD_FRAME, m.wheel_rot_var,
-                m.wheel_twist_cov), None),
-            (TOPICS["rtk_odom"], rtk.t, lambda ns: m.odometry(
-                ns, rtk, TOPICS["rtk_odom"], RTK_CHILD_FRAME, [UNKNOWN_VARIANCE] * 3,
-                m.rtk_twist_cov, m.rtk_vertical_factor), None),
-            (TOPICS["fix"], rtk.t,
-             lambda ns: m.nav_sat_fix(ns, lat, lon, alt, rtk.position_sigma_m), None))
+        streams = [(topics["imu"], imu.t, lambda ns: m.imu(ns, imu, topics["imu"]), None)]
+        if "battery" in topics:
+            streams.append((topics["battery"], bat.t,
+                            lambda ns: m.battery(ns, bat, topics["battery"]), None))
+        streams.append((topics["wheel_odom"], wheel.t, lambda ns: m.odometry(
+            ns, wheel, topics["wheel_odom"], WHEEL_ODOM_CHILD_FRAME, m.wheel_rot_var,
+            m.wheel_twist_cov), None))
+        if "rtk_odom" in topics:
+            streams.append((topics["rtk_odom"], rtk.t, lambda ns: m.odometry(
+                ns, rtk, topics["rtk_odom"], RTK_CHILD_FRAME, [UNKNOWN_VARIANCE] * 3,
+                m.rtk_twist_cov, m.rtk_vertical_factor), None))
+        streams.append((topics["fix"], rtk.t, lambda ns: m.nav_sat_fix(
+            ns, lat, lon, alt, rtk.position_sigma_m, topics["fix"]), None))
+        if self.robot.tf_static:
+            q = Rotation.from_matrix(self.robot.R_base_imu).as_quat()
+            streams.append((TF_STATIC, imu.t[:1], lambda ns: m.static_transform(
+                ns, WHEEL_ODOM_CHILD_FRAME, topics["imu"].frame_id, self.imu_position_m, q),
+                None))
+        self._add(*streams)
 
     def write_compressed_images(self, topic: str, frame_id: str, stamps_s: Any,
                                 jpeg_bytes_iterable: Iterable[bytes], *,
@@ -392,16 +416,31 @@ class BagRecorder:
         self._add((spec, stamps_s, lambda ns: self._messages.camera_infos(ns, spec, fields),
                    rate_hz))
 
-    def _serialised(self, rank: int, stream: _Stream) -> Iterator[tuple[int, int, int, memoryview]]:
+    def _serialised(self, rank: int, stream: _Stream, ros1: Any = None
+                    ) -> Iterator[tuple[int, int, int, memoryview]]:
+        """``(receive_ns, rank, count, bytes)``: CDR, or ROS 1 with ``ros1`` (its typestore)."""
         name, msgtype, stamps = stream.spec.name, stream.spec.msgtype, stream.stamps_ns
         latency_ns = int(round(stream.spec.latency_s * NS_PER_S))
         count = 0
         for count, message in enumerate(stream.messages(), start=1):
-            data = self.typestore.serialize_cdr(message, msgtype, little_endian=True)
+            data = (self.typestore.serialize_cdr(message, msgtype, little_endian=True)
+                    if ros1 is None else ros1.serialize_ros1(to_ros1(message, ros1), msgtype))
             # rank before count: equal receive times keep the fixed topic order
             yield int(stamps[count - 1]) + latency_ns, rank, count, data
         if count != len(stamps):
             raise RecorderError(f"{name}: {count} messages for {len(stamps)} stamps")
+
+    def _write_ros1(self, folder: Path, streams: list[_Stream]) -> None:
+        """One ROS 1 ``.bag`` in ``folder``, messages converted to Noetic's types."""
+        store = ros1_typestore()
+        folder.mkdir()
+        with Ros1Writer(folder / f"{self.robot.robot}.bag") as writer:
+            connections = [writer.add_connection(s.spec.name, s.spec.msgtype, typestore=store,
+                                                 latching=1 if s.spec is TF_STATIC else None)
+                           for s in streams]
+            merged = heapq.merge(*(self._serialised(r, s, store) for r, s in enumerate(streams)))
+            for receive_ns, rank, _, data in merged:
+                writer.write(connections[rank], receive_ns, data)
 
     def close(self) -> None:
         """Serialise every stream into a hidden sibling folder, then rename it to ``path``."""
@@ -415,13 +454,18 @@ class BagRecorder:
                                         dir=self.path.parent))
         partial = scratch / self.path.name  # same name: metadata.yaml refers to <name>.db3
         try:
-            with Writer(partial, version=BAG_VERSION,
-                        storage_plugin=StoragePlugin.SQLITE3) as writer:
-                connections = [writer.add_connection(s.spec.name, s.spec.msgtype,
-                                                     typestore=self.typestore) for s in streams]
-                merged = heapq.merge(*(self._serialised(r, s) for r, s in enumerate(streams)))
-                for receive_ns, rank, _, data in merged:
-                    writer.write(connections[rank], receive_ns, data)
+            if self.robot.bag_format == "rosbag1":
+                self._write_ros1(partial, streams)
+            else:
+                with Writer(partial, version=BAG_VERSION,
+                            storage_plugin=StoragePlugin.SQLITE3) as writer:
+                    connections = [writer.add_connection(s.spec.name, s.spec.msgtype,
+                                                         typestore=self.typestore)
+                                   for s in streams]
+                    merged = heapq.merge(*(self._serialised(r, s)
+                                           for r, s in enumerate(streams)))
+                    for receive_ns, rank, _, data in merged:
+                        writer.write(connections[rank], receive_ns, data)
             self._check_free()
             partial.rename(self.path)
         except RecorderError:
@@ -447,10 +491,14 @@ def _session_yaml(meta: dict[str, Any], recorder: BagRecorder, origin: Any) -> s
     doc["date"] = None if date is None else str(date)
     doc["notes"] = meta.get("notes", "")
     doc.update({k: v for k, v in meta.items() if k not in doc})
+    topics = recorder.robot.topics
     doc["enu_origin"] = {"latitude_deg": o.latitude_deg, "longitude_deg": o.longitude_deg,
                          "altitude_m": o.altitude_m, "datum": "WGS84, height above the ellipsoid",
-                         "frame_id": TOPICS["rtk_odom"].frame_id}
-    doc["bag"] = {"path": "bag", "format": "rosbag2", "storage": "sqlite3",
+                         "frame_id": topics["rtk_odom"].frame_id if "rtk_odom" in topics
+                         else "enu"}
+    ros1 = recorder.robot.bag_format == "rosbag1"
+    doc["bag"] = {"path": "bag", "format": recorder.robot.bag_format,
+                  "storage": "rosbag1" if ros1 else "sqlite3",
                   "start_s": None if recorder.start_ns is None else recorder.start_ns / NS_PER_S,
                   "end_s": None if recorder.end_ns is None else recorder.end_ns / NS_PER_S}
     doc["topics"] = recorder.topics
@@ -462,7 +510,8 @@ def _session_yaml(meta: dict[str, Any], recorder: BagRecorder, origin: Any) -> s
 
 def write_session(folder: Path | str, session_meta: dict[str, Any], proprio: Proprioception,
                   origin: Any, *, writers: Sequence[Callable[[BagRecorder], None]] = (),
-                  overwrite: bool = False) -> Path:
+                  overwrite: bool = False, robot: RobotRecording = WARTHOG,
+                  imu_position_m: Sequence[float] = (0.0, 0.0, 0.0)) -> Path:
     """Write ``folder/session.yaml`` and ``folder/bag/`` for one session, all or nothing.
 
     ``writers`` are called with the open recorder after the proprioception, to add more topics
@@ -481,7 +530,8 @@ def write_session(folder: Path | str, session_meta: dict[str, Any], proprio: Pro
         raise RecorderError(f"{folder} exists already (overwrite=True replaces it)")
     try:
         with staged_folder(folder) as scratch:
-            with BagRecorder(scratch / "bag") as recorder:
+            with BagRecorder(scratch / "bag", robot=robot,
+                             imu_position_m=imu_position_m) as recorder:
                 recorder.write_proprioception(proprio, origin)
                 for write in writers:
                     write(recorder)

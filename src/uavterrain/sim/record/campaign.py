@@ -38,6 +38,7 @@ from uavterrain.sim.render.renderer import Lighting
 from uavterrain.sim.render.solar import daylight
 from uavterrain.sim.vehicle.drone import DroneConfig, DroneTrajectory
 from uavterrain.sim.vehicle.proprioception import simulate_proprioception
+from uavterrain.sim.vehicle.warthog import Warthog
 from uavterrain.sim.world.terrain import build_campus_world, build_site_world, site_summary
 from uavterrain.sim.world.world import World
 
@@ -119,9 +120,11 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
         filmed, config.drive, site_streams(config.seed, site)[1], t0_s=t0).truth
     timings["drive"] = time.perf_counter() - start
     session = session_name(site)
+    recorder = config.recorder
     meta: dict[str, Any] = {
         "session": session, "terrain": TERRAIN_OF_SITE[site], "site": f"montmorency_{site}",
-        "robot": ROBOT,
+        "robot": ROBOT if recorder.robot == "warthog"
+        else f"{ROBOT}, recorded as a {recorder.robot}'s bag",
         "notes": "simulated by uavterrain.sim; straight runs at "
                  f"{config.drive.speed_mps} m/s with supervisor corrections",
     }
@@ -135,7 +138,9 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
         frames.append(add_ground_camera(recorder, rw, filmed_motion, config.scale,
                                         cams.ground_rate_hz, cams.jpeg_quality, ground_rng, mount))
 
-    write_session(raw_dir / session, meta, proprio, origin, writers=[film_ground], overwrite=True)
+    write_session(raw_dir / session, meta, proprio, origin,
+                  writers=[film_ground] if recorder.cameras else [], overwrite=True,
+                  robot=recorder, imu_position_m=Warthog().imu_position_m)
     timings["ground_camera"] = time.perf_counter() - start
     start = time.perf_counter()
     offset = float(clock_rng.uniform(-1.0, 1.0) * cams.drone_clock_offset_max_s)
@@ -143,7 +148,8 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
     first_frame_robot_s = filmed_motion.t[0] - drone.lead_s
     flight = record_drone_video(raw_dir / session / "drone", rw, filmed_motion, config.scale,
                                 cams.drone_fps, drone, drone_rng,
-                                drone_clock_start_s=first_frame_robot_s - offset)
+                                drone_clock_start_s=first_frame_robot_s - offset) \
+        if recorder.cameras else None
     timings["drone_video"] = time.perf_counter() - start
     start = time.perf_counter()
     step = max(1, int(round(TRUTH_RESOLUTION_M / config.world.resolution_m)))
@@ -153,14 +159,15 @@ def record_site(config: SimConfig, site: str, index: int, raw_dir: Path,
     # the truth world is the one the cameras saw (the control's, in a control run)
     write_site_truth(truth_dir, session, filmed.downsampled(step), proprio.truth, overwrite=True,
                      origin=origin, extra={"robot_clock_start_s": t0, "world_recipe": recipe})
-    write_flight_truth(truth_dir / session, flight)
+    if flight is not None:
+        write_flight_truth(truth_dir / session, flight)
     add_truth_items(truth_dir, session, {
         # measured here, on the full-resolution world the cameras saw (the truth is decimated)
         "appearance_contrast": appearance_contrast(filmed, rw.lighting,
                                                    irradiance=rw.irradiance),
         "sun": {"elevation_deg": round(lighting.sun_elevation_deg, 3),
                 "azimuth_enu_deg": round(lighting.sun_azimuth_deg, 3)},
-        "drone_clock_offset_s": flight.clock_offset_s,
+        "drone_clock_offset_s": None if flight is None else flight.clock_offset_s,
         "ground_camera_frames": frames[0] if frames else 0,
         "ground_camera_extrinsics": {"T_base_cam": mount.transform().tolist(),
                                      "xyz_m": list(mount.xyz_m), "rpy_rad": list(mount.rpy_rad)},
