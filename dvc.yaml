@@ -174,6 +174,59 @@ stages:
           x: epoch
           cache: false
 
+  ablation_distance:
+    cmd: python -m uavterrain.core.runner ablation_distance
+    deps:
+      - notebooks/07_ablation_distance.py
+      - data/patches
+      - data/labels.parquet
+      - data/pois.parquet
+      - data/calibration.yaml
+      - results/cv/models
+      - src/uavterrain/__init__.py
+      - src/uavterrain/ablation
+      - src/uavterrain/core
+      - src/uavterrain/learn
+    params:
+      - ablation
+      - train.crossval
+    outs:
+      - results/ablation_distance.csv
+      - reports/07_ablation_distance.ipynb
+      - reports/07_ablation_distance.html
+      - figures/fig3_distance.png
+      - figures/fig3_distance.pdf
+    metrics:
+      - results/ablation_distance.json:
+          cache: false
+
+  ablation_blur:
+    cmd: python -m uavterrain.core.runner ablation_blur
+    deps:
+      - notebooks/08_ablation_blur.py
+      - data/patches
+      - data/labels.parquet
+      - data/pois.parquet
+      - data/calibration.yaml
+      - results/cv/models
+      - results/ablation_distance.csv
+      - src/uavterrain/__init__.py
+      - src/uavterrain/ablation
+      - src/uavterrain/core
+      - src/uavterrain/learn
+    params:
+      - ablation
+      - train.crossval
+    outs:
+      - results/ablation_blur.csv
+      - reports/08_ablation_blur.ipynb
+      - reports/08_ablation_blur.html
+      - figures/fig4_blur.png
+      - figures/fig4_blur.pdf
+    metrics:
+      - results/ablation_blur.json:
+          cache: false
+
   sim_check:
     cmd: python -m uavterrain.core.runner sim_check
     deps:

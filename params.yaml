@@ -166,6 +166,22 @@ patches:
     body_margin_m: 0.05         # around robot.footprint_m
     max_covered: 0.0            # share of a patch the body may cover
 
+ablation:                       # paper Sec. IV-B, Figs. 3 and 4: notebooks 07 and 08
+  splits: [spatial]             # the split Table I's Whole row is judged on (paper profile: both)
+  folds: 3                      # the first k of Table I's folds (null: all of them)
+  metric: m_z
+  max_distance_m: 10.0          # UGV views the distance ablation trains and scores on (Table I: 5 m)
+  bin_m: 1.0
+  epochs: 1                     # fine-tuning from the fold's Whole network (0: scored as it is)
+  lr: 1.0e-4                    # constant rate of that fine-tuning
+  train_pois: 600               # POIs per fold it trains on (a seeded draw; null: all): the budget
+  eval_views_per_bin: 150       # held-out UGV views scored per distance bin and fold (seeded draw)
+  blur_distances_m: [5.0, 10.0] # distances whose ground-camera footprint blurs the aerial patches;
+                                # d = 0 (the Whole network itself) is always scored
+  useful_margin: 0.0            # UGV useful up to the bin from which on its RMSE stays above
+                                # (1 + margin) x the UAV Whole network's on the same POIs
+  seed: 0
+
 sim_check:
   tolerances:                   # a session the estimator itself reports failed is listed, not breached
     camera_height_m: 0.01

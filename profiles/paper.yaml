@@ -28,3 +28,10 @@ train:
     lr: 5.0e-5
     subset_lr: null             # every row from scratch at the paper's rate
     schedule: constant
+ablation:
+  splits: [random, spatial]
+  folds: null
+  epochs: 3
+  train_pois: null
+  eval_views_per_bin: 1000
+  blur_distances_m: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0]

@@ -33,7 +33,6 @@ train:
     batch_size: 16
     precision: fp32             # not auto: the same numbers on every machine (auto gives fp32
                                 # below 64 px anyway: learn.precision.BF16_MIN_SIZE_PX)
-    save_models: none
   bootstrap:
     block_m: 5.0
     n_boot: 200
@@ -43,3 +42,6 @@ sim_check:
   tolerances:
     clock_offset_s: 0.05        # a 1 fps drone at scale 16 times the marker less finely than the
                                 # default's (up to 26 ms there against its 30 ms)
+ablation:
+  eval_views_per_bin: 20
+  blur_distances_m: [6.0]

@@ -15,6 +15,13 @@ from uavterrain.core.contracts import (
 from uavterrain.core.errors import (
     CoreError,
 )
+from uavterrain.core.footprint import (
+    FootprintError,
+    ifov_ground_footprint_m,
+    nadir_gsd_m,
+    pinhole_ground_footprint_m,
+    pinhole_lateral_footprint_m,
+)
 from uavterrain.core.geodesy import (
     ECEF_CRS,
     GEODETIC_CRS,
@@ -107,6 +114,7 @@ __all__ = [
     "DECLARED_ENV",
     "ECEF_CRS",
     "EnuFrame",
+    "FootprintError",
     "GEODETIC_CRS",
     "GeodesyError",
     "GeodeticPoint",
@@ -146,10 +154,14 @@ __all__ = [
     "geodetic_to_enu",
     "homography_from_ground_plane",
     "homography_from_plane",
+    "ifov_ground_footprint_m",
     "load_params",
     "load_profile",
     "load_section",
     "main",
+    "nadir_gsd_m",
+    "pinhole_ground_footprint_m",
+    "pinhole_lateral_footprint_m",
     "pixel_rays",
     "profile_params",
     "profile_path",
