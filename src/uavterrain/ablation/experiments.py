@@ -138,12 +138,13 @@ def checkpoint_path(models_dir: Path, split: str, view: str, fold: int, metric: 
 
 def table_folds(models_dir: Path, split: str, config: AblationConfig) -> list[list[str]]:
     """Table I's held-out POIs of each fold, as its UGV checkpoints record them."""
-    folds, k = [], 0
-    while (Path(models_dir) / f"whole-{split}-ugv-joint-fold{k}.pt").is_file() or \
-            (Path(models_dir) / f"whole-{split}-ugv-{config.metric}-fold{k}.pt").is_file():
-        folds.append(list(load_checkpoint(checkpoint_path(models_dir, split, "ugv", k,
-                                                          config.metric)).meta["held_out"]))
-        k += 1
+    folds: list[list[str]] = []
+    while True:
+        try:
+            path = checkpoint_path(models_dir, split, "ugv", len(folds), config.metric)
+        except AblationError:
+            break
+        folds.append(list(load_checkpoint(path).meta["held_out"]))
     if len(folds) < 2:
         raise AblationError(f"{models_dir}: fewer than two Whole {split} folds to ablate")
     return folds
