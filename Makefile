@@ -10,7 +10,7 @@ BIN := $(abspath $(VENV))/bin
 STAMP := $(VENV)/.installed
 KERNEL := uavterrain
 PROFILE ?=
-PYTEST_ARGS ?=
+PYTEST_ARGS ?= --durations=15
 
 export PATH := $(BIN):$(PATH)
 # Agg only for the processes that draw without a notebook; a stage's kernel draws inline (the

@@ -272,6 +272,7 @@ stages:
       - results/ingest_report.json
       - data/pois.parquet
       - data/patches
+      - ${paper_check.seed_claims}
       - src/uavterrain/__init__.py
       - src/uavterrain/core
       - src/uavterrain/learn

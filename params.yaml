@@ -215,6 +215,8 @@ paper_check:                    # notebook 10: every published claim beside this
     - figures/fig5_campus_map.png
     - figures/campus_driven.png
   readme_figure: figures/fig5_campus_map.png
+  seed_claims: docs/seeds_claims.csv  # other seeds' verdicts (scripts/seeds.py); on the
+                                # simulator's data a verdict one of them does not reach is not shown
 
 sim_check:
   tolerances:                   # a session the estimator itself reports failed is listed, not breached

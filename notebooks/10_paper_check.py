@@ -42,10 +42,12 @@ import pandas as pd
 from IPython.display import Markdown, display
 
 from uavterrain.core import paths
+from uavterrain.core.params import load_params
 from uavterrain.report import claims as cl
-from uavterrain.report import findings, render
+from uavterrain.report import render
+from uavterrain.report.assemble import assemble_claims
 from uavterrain.report.consistency import check_paper
-from uavterrain.report.published import published_table
+from uavterrain.report.seeds import apply_seed_agreement, read_seed_claims
 
 results = paths.results_dir()
 split = paper_check["split"]
@@ -71,39 +73,29 @@ display(consistency)
 # ## The claims, against this run
 # Table I cell by cell under the split results are judged on (`paper_check.split`), the
 # abstract's averages, the ablations' trends and useful range, the campus findings including
-# the closed-loop drives, and the campaign's scale.
+# the closed-loop drives, and the campaign's scale (`uavterrain.report.assemble`).
 
 # %%
-claims = cl.consistency_claims(check_paper())
-claims += cl.table1_claims(cv, split) + cl.abstract_claims(cv, split)
-if "random" in cv.get("rmse", {}) and split != "random":
-    claims += cl.table1_claims(cv, "random")
+measured = assemble_claims(paths.find_root(), split, patches["pois"]["spacing_m"])
+
+# %% [markdown]
+# ## Other draws of the simulated world
+# On the simulator's recordings, a verdict must also survive other seeds of the world: the
+# seed runs of `docs/seeds.md` (`paper_check.seed_claims`, made by `scripts/seeds.py`) with
+# the same parameters are consulted, and a "holds" or "does not hold" that one of them does not
+# reach becomes "not shown" (`uavterrain.report.seeds`). On a user's own recordings the
+# simulator's seeds say nothing and are not consulted.
+
+# %%
+params = load_params()
+if paths.reads_simulation():
+    table, seeds_used = apply_seed_agreement(
+        measured, read_seed_claims(paths.project_path(paper_check["seed_claims"])),
+        seed=params["sim"]["seed"], params=params)
 else:
-    missing = findings.random_split_claim(cv)
-    claims += [missing] if missing is not None else []
-claims += findings.distance_claims(read_json("ablation_distance.json"),
-                                   pd.read_csv(results / "ablation_distance.csv"), split)
-claims.append(findings.blur_claim(read_json("ablation_blur.json"),
-                                  pd.read_csv(results / "ablation_blur.csv"), split))
-claims += findings.campus_claims(read_json("campus_map.json"))
-pois = pd.read_parquet(paths.data_dir() / "pois.parquet")
-views = pd.read_parquet(paths.data_dir() / "patches" / "index.parquet")
-ingest = read_json("ingest_report.json")
-published = published_table().set_index("key")["value"]
-reproduced = {
-    "driving_min": sum(s["imu"]["duration_s"] for s in ingest["sessions"].values()) / 60,
-    "distance_km": len(pois) * patches["pois"]["spacing_m"] / 1000,   # of straight POI track
-    "patches": len(pois),
-    "ground_images": views.loc[views["view"] == "ugv", ["session", "t_frame"]].drop_duplicates()
-    .shape[0],
-    "aerial_images": views.loc[views["view"] == "uav", ["session", "t_frame"]].drop_duplicates()
-    .shape[0],
-}
-published_keys = {"driving_min": "dataset_duration_min", "distance_km": "dataset_distance_km",
-                  "patches": "dataset_patches", "ground_images": "dataset_ground_images",
-                  "aerial_images": "dataset_aerial_images"}
-claims += findings.scale_claims({k: published[v] for k, v in published_keys.items()}, reproduced)
-table = cl.claims_table(claims)
+    table, seeds_used = measured, {"seeds": [], "other_params": [], "flipped": []}
+print(render.seeds_line(seeds_used))
+display(table[table["key"].isin(seeds_used["flipped"])][["claim", "verdict", "reason"]])
 print(render.counts_line(render.split_consistency(table)[0]), "|",
       render.consistency_line(table))
 display(table)
@@ -121,7 +113,7 @@ if recompute:
 # every page is rendered from the file as written, as the README's test renders it
 table = pd.read_csv(results / "claims.csv", keep_default_na=False)
 figures = [f for f in paper_check["figures"] if (paths.figures_dir().parent / f).is_file()]
-page = render.render_paper_check(table, cv, figures)
+page = render.render_paper_check(table, cv, figures, seeds_used)
 whole = render.whole_row(cv, split)
 block = render.render_readme_block(table, whole, paper_check["readme_figure"])
 if recompute:
@@ -130,6 +122,8 @@ if recompute:
     headline = {
         "verdicts": cl.verdict_counts(render.split_consistency(table)[0]),
         "paper_self_consistency": render.consistency_line(table),
+        "seeds_consulted": ", ".join(map(str, seeds_used["seeds"])) or "none",
+        "verdicts_moved_by_seeds": len(seeds_used["flipped"]),
         "whole_row": render.headline_whole_row(whole),
         "improvement_whole": {m: {k: round(v, 4) for k, v in cell.items()
                                   if k in ("improvement", "ci_low", "ci_high")}

@@ -66,4 +66,7 @@ def run_dvc(workdir: Path, *targets: str) -> None:
     bin_dir = Path(sys.executable).parent
     env = {k: v for k, v in os.environ.items() if k != "UAVTERRAIN_ROOT"}
     env["PATH"] = f"{bin_dir}{os.pathsep}{env.get('PATH', '')}"
+    # the environment's editable install points at the original's src/; the copy runs its own
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(workdir / "src"),
+                                                      env.get("PYTHONPATH")]))
     subprocess.run([str(bin_dir / "dvc"), "repro", *targets], cwd=workdir, check=True, env=env)

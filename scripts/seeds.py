@@ -1,7 +1,7 @@
 """Full default runs on other seeds of the simulated world, and the table of docs/seeds.md.
 
     .venv/bin/python scripts/seeds.py run 1 2 [--workroot /tmp/uavterrain-seeds]
-    .venv/bin/python scripts/seeds.py report . /tmp/uavterrain-seeds/seed-1 ... > docs/seeds.md
+    .venv/bin/python scripts/seeds.py report . /tmp/uavterrain-seeds/seed-1 ... [--claims CSV]
 
 ``run`` copies the project once per seed to ``<workroot>/seed-<N>``, sets ``sim.seed`` there and
 runs the whole pipeline (``dvc repro``: about 15 minutes each on the reference CPU). ``report``
@@ -9,7 +9,9 @@ reads each run's ``results/`` and prints, per seed, what the simulated world is 
 (docs/simulator.md "Places, not luck"; issue criteria as written in the tables' headers): the
 places measures of ``sim_check``, the spatial Whole row's skill over the constant and UAV over
 UGV, the beyond-terrain probe, the Vegetation row's UAV against UGV, and what the geometry
-predicts for rocks under the grass. Every run given is reported; none is left out.
+predicts for rocks under the grass; then the paper's claims, each run's verdict as measured on it
+alone. Those verdicts are written to ``docs/seeds_claims.csv`` (``--claims``), which the
+``paper_check`` stage holds its own verdicts to. Every run given is reported; none is left out.
 """
 
 from __future__ import annotations
@@ -19,10 +21,13 @@ import json
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
 import yaml
 from project_copy import copy_project, run_dvc
 
 from uavterrain.core.paths import find_root
+from uavterrain.report.assemble import assemble_claims
+from uavterrain.report.seeds import seed_claims_rows
 
 SITES = ("gravel", "mossy", "quarry", "trails", "vegetation")
 
@@ -106,6 +111,34 @@ def report(roots: list[Path]) -> str:
     return "\n".join(lines)
 
 
+def run_claims(roots: list[Path]) -> pd.DataFrame:
+    """Every run's raw verdicts, the rows of ``docs/seeds_claims.csv``."""
+    rows = []
+    for root in roots:
+        params = yaml.safe_load((root / "params.yaml").read_text(encoding="utf-8"))
+        table = assemble_claims(root, params["paper_check"]["split"],
+                                params["patches"]["pois"]["spacing_m"])
+        rows.append(seed_claims_rows(params["sim"]["seed"], params, table))
+    return pd.concat(rows, ignore_index=True)
+
+
+def claims_report(seed_claims: pd.DataFrame) -> str:
+    """The claims one seed at least could test, one column per seed (short verdicts)."""
+    short = {"holds": "holds", "does not hold": "does not hold",
+             "not shown (inside its noise)": "not shown", "not testable here": "–"}
+    wide = seed_claims.assign(verdict=seed_claims["verdict"].map(short)).pivot(
+        index="key", columns="seed", values="verdict")
+    seeds = list(dict.fromkeys(seed_claims["seed"]))    # in the order the runs were given
+    wide = wide[seeds][(wide[seeds] != "–").any(axis=1)]
+    lines = ["| claim | " + " | ".join(map(str, seeds)) + " | agree |",
+             "|---|" + "---|" * (len(seeds) + 1)]
+    for key, verdicts in wide.iterrows():
+        tested = {v for v in verdicts if v != "–"}
+        lines.append(f"| `{key}` | " + " | ".join(verdicts) + " | "
+                     + ("yes" if len(tested) == 1 else "no") + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -114,16 +147,24 @@ def main() -> None:
     run.add_argument("--workroot", type=Path, default=Path("/tmp/uavterrain-seeds"))
     show = sub.add_parser("report", help="the markdown table of finished runs")
     show.add_argument("roots", nargs="+", type=Path)
+    show.add_argument("--claims", type=Path, default=None,
+                      help="where the runs' verdicts go (default: docs/seeds_claims.csv)")
     args = parser.parse_args()
     if args.command == "run":
         root = find_root()
-        for seed in args.seeds:
-            workdir = args.workroot / f"seed-{seed}"
+        workdirs = {seed: args.workroot / f"seed-{seed}" for seed in args.seeds}
+        for seed, workdir in workdirs.items():   # every copy first: edits meanwhile stay out
             copy_project(root, workdir, [f"sim.seed={seed}"])
+        for seed, workdir in workdirs.items():
             run_dvc(workdir)
             print(f"seed {seed}: {workdir}")
     else:
         print(report(args.roots))
+        seed_claims = run_claims(args.roots)
+        target = args.claims or find_root() / "docs" / "seeds_claims.csv"
+        seed_claims.to_csv(target, index=False)
+        print("\n" + claims_report(seed_claims))
+        print(f"\n{len(seed_claims)} verdicts of {len(args.roots)} runs written to {target}")
 
 
 if __name__ == "__main__":

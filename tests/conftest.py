@@ -41,6 +41,8 @@ def dvc_project(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[Path, 
         shutil.copy(REPO / name, root / name)
     for folder in ("profiles", "notebooks", "src"):
         shutil.copytree(REPO / folder, root / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    (root / "docs").mkdir()
+    shutil.copy(REPO / "docs" / "seeds_claims.csv", root / "docs")   # a dependency of paper_check
     monkeypatch.delenv("UAVTERRAIN_ROOT", raising=False)
     monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}:{os.environ['PATH']}")
     dvc = [sys.executable, "-m", "dvc"]

@@ -64,6 +64,11 @@ def test_dvc_repro_runs_every_stage_on_the_smoke_profile(
     assert paths["m_z_mean"].notna().any() and (paths["pois"].fillna(0) >= 0).all()
     campus = json.loads((root / "results" / "campus_map.json").read_text())
     assert {row["metric"] for row in campus["landmarks"]} == {"m_z", "m_omega", "m_p"}
+    # the committed seed runs are of the default profile: the smoke run consults none of them
+    headline = json.loads((root / "results" / "paper_check.json").read_text())
+    assert headline["seeds_consulted"] == "none" and headline["verdicts_moved_by_seeds"] == 0
+    claims = pd.read_csv(root / "results" / "claims.csv", keep_default_na=False)
+    assert not claims["reason"].str.contains("seed ").any()
     # a second repro has nothing to do: every stage's inputs are what the lock recorded
     again = subprocess.run(dvc + ["status"], cwd=root, capture_output=True, text=True, check=True)
     assert "changed" not in again.stdout, again.stdout

@@ -3,6 +3,11 @@ this pipeline's results with their verdicts, and the tables, metric files and pa
 beside them (``python -m uavterrain.report.verify``: the verdicts without computing).
 """
 
+from uavterrain.report.assemble import (
+    RUN_INPUTS,
+    assemble_claims,
+    campaign_scale,
+)
 from uavterrain.report.claims import (
     CLAIM_COLUMNS,
     VERDICTS,
@@ -73,6 +78,13 @@ from uavterrain.report.render import (
     splice_documents,
     whole_row,
 )
+from uavterrain.report.seeds import (
+    SEED_COLUMNS,
+    apply_seed_agreement,
+    params_fingerprint,
+    read_seed_claims,
+    seed_claims_rows,
+)
 from uavterrain.report.tables import (
     METRIC_MD,
     METRIC_TEX,
@@ -102,14 +114,19 @@ __all__ = [
     "PUBLISHED",
     "PUBLISHED_COLUMNS",
     "Published",
+    "RUN_INPUTS",
     "ReportError",
+    "SEED_COLUMNS",
     "TABLE1_ROWS",
     "TRAINING_METRICS_KEYS",
     "TableError",
     "UGV_CAMERA_HEIGHT_RANGE_M",
     "VERDICTS",
     "abstract_claims",
+    "apply_seed_agreement",
+    "assemble_claims",
     "blur_claim",
+    "campaign_scale",
     "campus_claims",
     "check_paper",
     "claims_table",
@@ -124,16 +141,19 @@ __all__ = [
     "mean_improvement",
     "order_rows",
     "paper_values",
+    "params_fingerprint",
     "plot_fold_draws",
     "plot_validation_curves",
     "published",
     "published_table",
     "random_split_claim",
+    "read_seed_claims",
     "render_paper_check",
     "render_readme_block",
     "render_results_section",
     "rmse_cells",
     "scale_claims",
+    "seed_claims_rows",
     "solve_camera_height",
     "splice",
     "splice_documents",

@@ -134,15 +134,35 @@ def render_readme_block(claims: pd.DataFrame, whole: pd.DataFrame, figure: str) 
     return text
 
 
+def seeds_line(used: Mapping[str, Any] | None) -> str:
+    """Which other seeds of the simulated world the verdicts were held to
+    (:func:`uavterrain.report.seeds.apply_seed_agreement`), and how many they moved."""
+    used = used or {}
+    seeds, other, moved = used.get("seeds", []), used.get("other_params", []), used.get(
+        "flipped", [])
+    if seeds:
+        line = (f"Held to seeds {', '.join(map(str, seeds))} of the simulated world "
+                f"(docs/seeds.md): {len(moved)} verdict{'s' if len(moved) != 1 else ''} "
+                "moved to not shown because a seed did not reach it.")
+    else:
+        line = "No other seed of the simulated world was consulted."
+    if other:
+        line += (f" Seed runs {', '.join(map(str, other))} were made with other parameters and "
+                 "are not consulted (rerun scripts/seeds.py).")
+    return line
+
+
 def render_paper_check(claims: pd.DataFrame, cv: Mapping[str, Any],
-                       figures: Sequence[str]) -> str:
-    """``reports/paper_check.md``: readable on its own."""
+                       figures: Sequence[str], seeds: Mapping[str, Any] | None = None) -> str:
+    """``reports/paper_check.md``: readable on its own; ``seeds`` is what
+    :func:`uavterrain.report.seeds.apply_seed_agreement` consulted."""
     parts = ["# Paper check: every published claim beside what this pipeline reproduced", "",
              CAVEAT + " Verdicts come from the results as measured: a result inside its noise "
              "(a bootstrap interval straddling zero, a trend whose sign differs between folds, "
-             "a driven comparison that goes both ways over the start/goal pairs) is \"not shown\".",
+             "a driven comparison that goes both ways over the start/goal pairs, a verdict "
+             "another seed of the simulated world does not reach) is \"not shown\".",
              "", f"**Verdicts** against this run: {counts_line(split_consistency(claims)[0])}; "
-             f"{consistency_line(claims)}.", "", "## Table I, Whole row", "",
+             f"{consistency_line(claims)}. {seeds_line(seeds)}", "", "## Table I, Whole row", "",
              markdown_table(whole_row(cv)), "", "## The claims, against this run", "",
              markdown_table(split_consistency(claims)[0][["claim", "where", "published",
                                                           "reproduced", "verdict", "reason"]]),
