@@ -4,7 +4,7 @@
     .venv/bin/python scripts/seeds.py report . /tmp/uavterrain-seeds/seed-1 ... [--claims CSV]
 
 ``run`` copies the project once per seed to ``<workroot>/seed-<N>``, sets ``sim.seed`` there and
-runs the whole pipeline (``dvc repro``: about 15 minutes each on the reference CPU). ``report``
+runs the whole pipeline (``dvc repro``: about 20 minutes each on the reference CPU). ``report``
 reads each run's ``results/`` and prints, per seed, what the simulated world is judged by
 (docs/simulator.md "Places, not luck"; issue criteria as written in the tables' headers): the
 places measures of ``sim_check``, the spatial Whole row's skill over the constant and UAV over
