@@ -27,7 +27,7 @@ from project_copy import copy_project, run_dvc
 
 from uavterrain.core.paths import find_root
 from uavterrain.report.assemble import assemble_claims
-from uavterrain.report.seeds import seed_claims_rows
+from uavterrain.report.seeds import seed_claims_rows, short_verdict
 
 SITES = ("gravel", "mossy", "quarry", "trails", "vegetation")
 
@@ -124,9 +124,7 @@ def run_claims(roots: list[Path]) -> pd.DataFrame:
 
 def claims_report(seed_claims: pd.DataFrame) -> str:
     """The claims one seed at least could test, one column per seed (short verdicts)."""
-    short = {"holds": "holds", "does not hold": "does not hold",
-             "not shown (inside its noise)": "not shown", "not testable here": "–"}
-    wide = seed_claims.assign(verdict=seed_claims["verdict"].map(short)).pivot(
+    wide = seed_claims.assign(verdict=seed_claims["verdict"].map(short_verdict)).pivot(
         index="key", columns="seed", values="verdict")
     seeds = list(dict.fromkeys(seed_claims["seed"]))    # in the order the runs were given
     wide = wide[seeds][(wide[seeds] != "–").any(axis=1)]
@@ -148,7 +146,7 @@ def main() -> None:
     show = sub.add_parser("report", help="the markdown table of finished runs")
     show.add_argument("roots", nargs="+", type=Path)
     show.add_argument("--claims", type=Path, default=None,
-                      help="where the runs' verdicts go (default: docs/seeds_claims.csv)")
+                      help="where the runs' verdicts go (default: params paper_check.seed_claims)")
     args = parser.parse_args()
     if args.command == "run":
         root = find_root()
@@ -161,7 +159,9 @@ def main() -> None:
     else:
         print(report(args.roots))
         seed_claims = run_claims(args.roots)
-        target = args.claims or find_root() / "docs" / "seeds_claims.csv"
+        root = find_root()
+        params = yaml.safe_load((root / "params.yaml").read_text(encoding="utf-8"))
+        target = args.claims or root / params["paper_check"]["seed_claims"]
         seed_claims.to_csv(target, index=False)
         print("\n" + claims_report(seed_claims))
         print(f"\n{len(seed_claims)} verdicts of {len(args.roots)} runs written to {target}")

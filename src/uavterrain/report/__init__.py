@@ -84,6 +84,7 @@ from uavterrain.report.seeds import (
     params_fingerprint,
     read_seed_claims,
     seed_claims_rows,
+    short_verdict,
 )
 from uavterrain.report.tables import (
     METRIC_MD,
@@ -154,6 +155,7 @@ __all__ = [
     "rmse_cells",
     "scale_claims",
     "seed_claims_rows",
+    "short_verdict",
     "solve_camera_height",
     "splice",
     "splice_documents",

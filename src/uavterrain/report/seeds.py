@@ -24,7 +24,7 @@ from uavterrain.report.claims import FAILS, HOLDS, NOT_SHOWN, NOT_TESTABLE, VERD
 from uavterrain.report.errors import ReportError
 
 __all__ = ["SEED_COLUMNS", "apply_seed_agreement", "params_fingerprint", "read_seed_claims",
-           "seed_claims_rows"]
+           "seed_claims_rows", "short_verdict"]
 
 SEED_COLUMNS = ("seed", "params", "key", "verdict", "reproduced")
 #: params that do not change what a run reproduces: the seed itself, and the check's own
@@ -85,8 +85,14 @@ def read_seed_claims(path: Path) -> pd.DataFrame:
     return table[list(SEED_COLUMNS)]
 
 
-def _short(verdict: str) -> str:
-    return "not shown" if verdict == NOT_SHOWN else verdict
+def short_verdict(verdict: str) -> str:
+    """A verdict as a table cell names it: "not shown" for :data:`NOT_SHOWN`, "–" for
+    :data:`NOT_TESTABLE`, the others as they are.
+
+    >>> short_verdict("not shown (inside its noise)"), short_verdict("holds")
+    ('not shown', 'holds')
+    """
+    return {NOT_SHOWN: "not shown", NOT_TESTABLE: "–"}.get(verdict, verdict)
 
 
 def apply_seed_agreement(claims: pd.DataFrame, seed_claims: pd.DataFrame, seed: int,
@@ -125,13 +131,14 @@ def apply_seed_agreement(claims: pd.DataFrame, seed_claims: pd.DataFrame, seed: 
         group = group[group["verdict"] != NOT_TESTABLE].sort_values("seed")
         if group.empty:
             continue
-        seen = ", ".join(f"seed {int(s)}: {_short(v)}" for s, v in zip(group["seed"],
+        seen = ", ".join(f"seed {int(s)}: {short_verdict(v)}" for s, v in zip(group["seed"],
                                                                         group["verdict"]))
         if (group["verdict"] == row["verdict"]).all():
             table.at[index, "reason"] = f"{row['reason']}; the same on {seen}"
         else:
             flipped.append(row["key"])
             table.at[index, "verdict"] = NOT_SHOWN
-            table.at[index, "reason"] = (f"{_short(row['verdict'])} on this seed but {seen}: "
-                                         f"it moves with the world's draw; {row['reason']}")
+            table.at[index, "reason"] = (f"{short_verdict(row['verdict'])} on this seed but "
+                                         f"{seen}: it moves with the world's draw; "
+                                         f"{row['reason']}")
     return table, {"seeds": consulted, "other_params": other_params, "flipped": flipped}
